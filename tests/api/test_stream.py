@@ -79,6 +79,20 @@ def test_a_put_reaches_binary_subscribers_in_the_next_frames(client: TestClient)
         np.testing.assert_allclose(moved.fpa[0, 0], sad["left"]["fpa"], atol=1e-6)
 
 
+def test_a_put_is_pushed_to_subscribers_before_the_next_tick(client: TestClient) -> None:
+    client.put("/v1/avatars/a", json={"left": {"keyword": "happy"}, "transition_s": 0})
+    with client.websocket_connect("/v1/stream") as ws:
+        ws.send_json({"type": "hello", "fps": 1, "encoding": "binary"})  # one tick a second
+        ws.send_json({"type": "subscribe", "avatars": ["a"]})
+        assert next_of(ws, "ready")["push"] is True
+        first = next_of(ws, "binary")
+        put = client.put("/v1/avatars/a", json={"left": {"keyword": "sad"}, "transition_s": 0}).json()
+        pushed = next_of(ws, "binary")
+        assert pushed.seq == first.seq + 1 and put["t"] <= pushed.t < first.t + 1  # off the grid, not a tick
+        sad = client.post("/v1/face", json={"left": {"keyword": "sad"}}).json()
+        np.testing.assert_allclose(pushed.fpa[0, 0], sad["left"]["fpa"], atol=1e-6)
+
+
 def test_bad_messages_get_errors_and_the_stream_goes_on(client: TestClient) -> None:
     with client.websocket_connect("/v1/stream") as ws:
         ws.send_json({"type": "subscribe", "avatars": ["a"]})

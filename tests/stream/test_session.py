@@ -285,3 +285,65 @@ def test_memory_stays_bounded_whatever_the_client_does() -> None:
     for late in (1.0, 60.0, 3600.0):
         out = s.advance(T0 + late)
         assert len(frames(out)) == 1 and len(out) == 1
+
+
+def watched(c: Crowd, s: StreamSession) -> list[bool]:
+    """Wire the crowd's notices to the session as the driver does; returns what touched() answered."""
+    answers: list[bool] = []
+    c.watch(lambda ids: answers.append(s.touched(ids)))
+    return answers
+
+
+def test_a_write_to_a_subscribed_avatar_is_pushed_at_once_off_the_grid() -> None:
+    c, w = crowd()
+    w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
+    s = session_with(c, "a", fps=10)
+    answers = watched(c, s)
+    s.advance(T0)
+    w.set("b", target("sad", transition_s=0.0), now=T0 + 0.02)  # not subscribed: nothing to push
+    assert answers == [False] and s.next_deadline() == T0 + 0.1
+    w.set("a", target("sad", transition_s=0.0), now=T0 + 0.03)
+    assert answers[-1] is True and s.next_deadline() == -math.inf
+    (frame,) = frames(s.advance(T0 + 0.03))
+    assert frame.t == pytest.approx(T0 + 0.03) and frame.seq == 1
+    np.testing.assert_array_equal(frame.fpa[0], evaluate([View(c, ["a"])], T0 + 0.03)[1][0].astype(np.float32))
+    # One push per tick interval: a second write before the tick waits for it, and the grid has not moved.
+    w.set("a", target("angry", transition_s=0.0), now=T0 + 0.05)
+    assert answers[-1] is False and s.next_deadline() == T0 + 0.1
+    assert frames(s.advance(T0 + 0.06)) == []
+    (tick,) = frames(s.advance(T0 + 0.1))
+    assert tick.t == pytest.approx(T0 + 0.1) and tick.skipped == 0
+    np.testing.assert_array_equal(tick.fpa[0], evaluate([View(c, ["a"])], T0 + 0.1)[1][0].astype(np.float32))
+    w.set("a", target("happy", transition_s=0.0), now=T0 + 0.12)  # a new interval: pushed again
+    assert answers[-1] is True and frames(s.advance(T0 + 0.12))[0].t == pytest.approx(T0 + 0.12)
+
+
+def test_push_false_keeps_frames_on_the_grid_and_changes_only_pushes_only_what_changed() -> None:
+    c, w = crowd()
+    for i in "ab":
+        w.set(i, target("happy", transition_s=0.0), now=T0 - 1)
+    grid = StreamSession(c, resolve, T0)
+    send(grid, T0, type="hello", fps=10, encoding="binary", push=False)
+    send(grid, T0, type="subscribe", avatars=["a", "b"])
+    assert texts(grid.advance(T0))[0]["push"] is False
+    pushed = session_with(c, "a", "b", fps=10, changes_only=True)
+    pushed.advance(T0)
+    answers = [watched(c, grid), watched(c, pushed)]
+    w.set("b", target("sad", transition_s=0.0), now=T0 + 0.04)
+    assert answers == [[False], [True]]
+    assert frames(grid.advance(T0 + 0.04)) == []
+    (frame,) = frames(pushed.advance(T0 + 0.04))
+    assert frame.flags & FLAG_CHANGES_ONLY and frame.index.tolist() == [1]
+
+
+def test_a_replaced_crowd_pushes_and_an_unsubscribed_session_never_spins() -> None:
+    c, w = crowd()
+    w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
+    s = session_with(c, "a", fps=10)
+    s.advance(T0)
+    answers = watched(c, s)
+    c.replace([])  # a snapshot (the Redis hub after a reconnect): any avatar may have changed
+    assert answers == [True]
+    send(s, T0 + 0.01, type="unsubscribe")
+    assert texts(s.advance(T0 + 0.01))[0]["type"] == "subscribed"
+    assert s.next_deadline() == T0 + 0.01 + Limits().idle_timeout_s  # the push was dropped with the subscription

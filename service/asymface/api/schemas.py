@@ -409,6 +409,11 @@ class HelloMessage(WireModel):
     fps: Annotated[int, Field(ge=1, le=120)] | None = 60
     encoding: Literal["json", "binary"] | None = "json"
     changes_only: bool | None = Field(False, description="send only the avatars whose face moved")
+    push: bool | None = Field(
+        True,
+        description="a write to a subscribed avatar sends a frame at once (at most one between two ticks), "
+        "not at the next tick; false keeps frames on the tick grid only",
+    )
     key: Annotated[str, Field(min_length=1, max_length=256)] | None = Field(
         None, description="a read key, when the server has keys and none came in a header"
     )
@@ -462,6 +467,7 @@ class ReadyMessage(BaseModel):
     fps: int
     encoding: Literal["json", "binary"]
     changes_only: bool
+    push: bool
     floats_per_avatar: int
     max_subscriptions: int
     outputs: list[str] = Field(description="the targets of the hello's outputs, in order (empty: none)")

@@ -13,6 +13,7 @@ import contextlib
 import logging
 import time
 from collections.abc import Mapping
+from collections.abc import Set as AbstractSet
 
 from fastapi import APIRouter, WebSocket
 from starlette.websockets import WebSocketDisconnect
@@ -78,16 +79,25 @@ class _Alarm:
 
 
 async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> None:
-    """Run `session` over an accepted `websocket` until either side closes. Times: loop.time() + offset.
+    """Run `session` over an accepted `websocket` until either side closes. Times: time.monotonic() + offset.
+
+    The clock is time.monotonic(), not loop.time(): uvloop's loop time is cached per loop iteration at
+    millisecond resolution, which put a frame's t up to a few ms before a write the hub had already
+    stamped with time.time(), so a frame pushed for that write could still show the face before it.
+    Timers are relative (call_later), so their loop-time granularity only shifts a wake-up, never t.
 
     Two tasks: one advances the session and sends, sleeping until its next deadline on a future that the
     receiving task resolves early when a message arrives (cheaper per tick than asyncio.wait); this
     coroutine waits for the sending task.
     """
     loop = asyncio.get_running_loop()
-    clock = loop.time
+    clock = time.monotonic
     alarm = _Alarm()
     gone = False
+
+    def touched(ids: AbstractSet[str] | None) -> None:
+        if session.touched(ids):
+            alarm.ring()
 
     async def receiving() -> None:
         nonlocal gone
@@ -106,7 +116,7 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> 
     async def sending() -> None:
         # Bound once: this loop runs once per client per tick.
         send, advance, next_deadline = websocket.send, session.advance, session.next_deadline
-        create_future, call_at, ring = loop.create_future, loop.call_at, alarm.ring
+        create_future, call_later, ring = loop.create_future, loop.call_later, alarm.ring
         while True:
             for message in advance(clock() + offset):
                 if message.__class__ is bytes:
@@ -123,10 +133,11 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> 
             deadline = next_deadline()
             if deadline is None:
                 timer = None
-            elif deadline <= clock() + offset:
-                continue
             else:
-                timer = call_at(deadline - offset, ring)
+                delay = deadline - (clock() + offset)
+                if delay <= 0:
+                    continue
+                timer = call_later(delay, ring)
             alarm.future = future = create_future()
             try:
                 await future
@@ -134,6 +145,7 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> 
                 if timer is not None:
                     timer.cancel()
 
+    unwatch = session.crowd.watch(touched)  # a write to a subscribed avatar wakes the sender (push)
     receiver = asyncio.ensure_future(receiving())
     # The sending loop runs as its own task: each tick then resumes only its frames, not the whole ASGI
     # middleware stack this coroutine is called from (awaiting the task forwards a cancellation to it).
@@ -141,6 +153,7 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> 
     try:
         await sender
     finally:
+        unwatch()
         sender.cancel()
         receiver.cancel()
         with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -174,9 +187,8 @@ def router(
             elif not keys.allows(header_key, "read"):
                 await websocket.close(CLOSE_POLICY, "unauthorized: the API key is not valid")
                 return
-        loop = asyncio.get_running_loop()
-        offset = time.time() - loop.time()  # wall-clock timeline, monotonic ticks
-        session = StreamSession(hub.crowd, resolve, loop.time() + offset, limits, authorize, table)
+        offset = time.time() - time.monotonic()  # wall-clock timeline, monotonic ticks
+        session = StreamSession(hub.crowd, resolve, time.monotonic() + offset, limits, authorize, table)
         streams.open.add(session)
         try:
             await drive(websocket, session, offset)

@@ -22,13 +22,16 @@ Readings made here:
   does not undo what a lip-sync writer set; they live in the `regions` and `speaking` arrays for the stream.
 - Expiry: `expires` is written with the state (write time + TTL, refreshed by every write, not by
   reads); `prune(now)` drops expired avatars and `get(id, now)` hides them until then.
+- Watching: `watch(callback)` hears every change synchronously, with the ids changed, so that a stream
+  session can show a write at once instead of at its next tick (a callback, not I/O: the driver decides).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +49,7 @@ __all__ = [
     "TooManyAvatars",
     "UnknownAvatar",
     "View",
+    "Watcher",
     "check_avatar_id",
     "evaluate",
 ]
@@ -53,6 +57,9 @@ __all__ = [
 #: Avatar ids, as the issue states them; the wire schemas use the same pattern.
 AVATAR_ID_PATTERN = r"^[A-Za-z0-9_.-]{1,64}$"
 _ID = re.compile(AVATAR_ID_PATTERN)
+
+#: A crowd watcher: called with the ids that changed, or None for "any of them" (Crowd.watch).
+Watcher = Callable[[AbstractSet[str] | None], None]
 
 
 class UnknownAvatar(AsymfaceError):
@@ -141,6 +148,7 @@ class Crowd:
         self.flows_generation = 0
         self.version = 0  # changes with every applied write, removal or replacement
         self.flow_count = 0
+        self._watchers: set[Watcher] = set()
         self._allocate(max(capacity, 2))
 
     def _allocate(self, capacity: int) -> None:
@@ -275,6 +283,19 @@ class Crowd:
             speaking=speaking,
         )
 
+    # --- watching -----------------------------------------------------------------------------------
+
+    def watch(self, watcher: Watcher) -> Callable[[], None]:
+        """Call `watcher(ids)` after every change, synchronously: ids is the set of avatars changed (written
+        or dropped), or None when every avatar may have (a snapshot replaced the crowd). Returns the unwatch.
+        """
+        self._watchers.add(watcher)
+        return lambda: self._watchers.discard(watcher)
+
+    def _notify(self, ids: AbstractSet[str] | None) -> None:
+        for watcher in tuple(self._watchers):
+            watcher(ids)
+
     # --- writing ------------------------------------------------------------------------------------
 
     def upsert(self, states: Iterable[AvatarState]) -> list[AvatarState]:
@@ -315,6 +336,8 @@ class Crowd:
             rest = np.array([_rest_pose(state) for _, state in applied])
             vad, fpa = faces(rest, self.beta)
             self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
+            if self._watchers:
+                self._notify({state.id for _, state in applied})
         return [state for _, state in applied]
 
     def remove(self, avatar_id: str, rev: int | None = None) -> bool:
@@ -346,7 +369,12 @@ class Crowd:
         self.generation += 1
         self.flows_generation += 1
         self.version += 1
-        self.upsert(states)
+        watchers, self._watchers = self._watchers, set()  # one notice for the whole snapshot, below
+        try:
+            self.upsert(states)
+        finally:
+            self._watchers = watchers
+        self._notify(None)
 
     # --- rows ---------------------------------------------------------------------------------------
 
@@ -420,6 +448,8 @@ class Crowd:
         self._states.pop()
         self.generation += 1
         self.version += 1
+        if self._watchers:
+            self._notify({state.id})
 
 
 def _rest_pose(state: AvatarState) -> np.ndarray:

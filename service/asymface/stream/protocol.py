@@ -5,7 +5,7 @@ session, which compiles them with core.flows.parse_flow and stream.pose.parse_ta
 
 Client messages (JSON text, each with "type"); a field set to null counts as absent:
 
-    hello       {fps: 1..120 = 60, encoding: "json" | "binary" = "json", changes_only: false, key?,
+    hello       {fps: 1..120 = 60, encoding: "json" | "binary" = "json", changes_only: false, push: true, key?,
                  outputs?: [target | {target, ...options}], regions?: {brows, eyes, mouth, head}, speaking?}
                  outputs need encoding json: binary frames carry the 24 FPA floats of each avatar only
     subscribe   {avatars: [id, ...]}             adds to the subscription, in order, without duplicates
@@ -122,6 +122,7 @@ class Hello:
     outputs: tuple[Output, ...] = ()
     regions: Regions4 | None = None
     speaking: bool = False
+    push: bool = True
 
 
 @dataclass(frozen=True)
@@ -159,7 +160,7 @@ class Ping:
 Command = Hello | Subscribe | Unsubscribe | Play | Set | Ping
 
 _FIELDS: dict[str, tuple[str, ...]] = {
-    "hello": ("fps", "encoding", "changes_only", "key", "outputs", "regions", "speaking"),
+    "hello": ("fps", "encoding", "changes_only", "push", "key", "outputs", "regions", "speaking"),
     "subscribe": ("avatars",),
     "unsubscribe": ("avatars",),
     "play": ("flow", "loop", "transition_s", "ease", "bias_valence_weight", "symmetric_source", "regions", "speaking"),
@@ -201,6 +202,7 @@ def parse_message(data: str | bytes, max_bytes: int) -> Command:
             fps=_int(f.get("fps", DEFAULT_FPS), "hello.fps", 1, MAX_FPS),
             encoding=encoding,  # type: ignore[arg-type]
             changes_only=_bool(f.get("changes_only", False), "hello.changes_only"),
+            push=_bool(f.get("push", True), "hello.push"),
             key=_key(f.get("key")),
             outputs=outputs,
             regions=_structure(parse_regions, f["regions"], "hello.regions") if "regions" in f else None,

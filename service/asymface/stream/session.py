@@ -11,6 +11,11 @@ Readings made here:
 - A (re)subscription or hello makes the next advance() send a full frame at once (at t = now), then the
   grid goes on. With changes_only a frame lists only the avatars whose float32 face differs from the
   one last sent, and a tick with no change sends nothing (seq counts frames sent, not ticks).
+- Push (hello.push, on by default): a write to a subscribed shared avatar (the driver passes the crowd's
+  notices to touched()) makes the next advance() send a frame at once, at t = now, off the grid, so a
+  pipeline's PUT shows within the write's own latency instead of up to a tick later. At most one push
+  frame between two ticks (later writes in that interval show at the next tick), so frames stay bounded
+  by twice the fps whatever the writers do; the grid itself does not move.
 - The subscription lists the shared avatars in the order subscribed, then "self" (the private avatar
   of play and set) while it exists; an index in a binary frame is a position in that list, which the
   server resends in `subscribed` after every change.
@@ -29,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Mapping
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,6 +136,7 @@ class StreamSession:
         self.fps = 60
         self.encoding = "json"
         self.changes_only = False
+        self.push = True
         self.outputs: OutputPlan | None = None
         self.regions: Regions4 | None = None  # the hello's layer over every avatar's own
         self.speaking = False
@@ -144,6 +151,8 @@ class StreamSession:
         self._t0 = now
         self._next = 1  # index of the next tick on the grid
         self._due = False  # send a full frame at the next advance
+        self._push = False  # send a frame at the next advance: a subscribed avatar changed (see touched)
+        self._pushed = 0  # the tick before which the last push was sent (one push per tick interval)
         self._pending_skips = 0
         self._last: np.ndarray | None = None  # (S, 24) float32 last sent, for changes_only
         self._prev_t = now
@@ -214,6 +223,7 @@ class StreamSession:
             # Checked first: a hello with a bad output is answered with an error and changes nothing.
             plan = OutputPlan(command.outputs, self.profiles, "hello.outputs") if command.outputs else None
             self.fps, self.encoding, self.changes_only = command.fps, command.encoding, command.changes_only
+            self.push = command.push
             self.outputs, self.regions, self.speaking = plan, command.regions, command.speaking
             self._t0, self._next = now, 1
             self._restart()
@@ -224,6 +234,7 @@ class StreamSession:
                     fps=self.fps,
                     encoding=self.encoding,
                     changes_only=self.changes_only,
+                    push=self.push,
                     floats_per_avatar=FLOATS_PER_AVATAR,
                     max_subscriptions=self.limits.max_subscriptions,
                     outputs=list(plan.targets) if plan is not None else [],
@@ -302,12 +313,24 @@ class StreamSession:
         self._epoch += 1  # invalidates the reusable frame: the subscription or the encoding changed
         self._last = None
         self._due = self._streaming
+        self._pushed = 0
+
+    def touched(self, ids: AbstractSet[str] | None) -> bool:
+        """Shared avatars changed (`ids`; None: any of them). True when the session now wants advance(): a
+        push frame is due (see the module's readings); the driver calls this from the crowd's watch.
+        """
+        if not self.push or self._push or self.close is not None or not self._shared.ids or self._pushed == self._next:
+            return False
+        if ids is not None and self._subscribed.isdisjoint(ids):
+            return False
+        self._push = True
+        return True
 
     # --- output -------------------------------------------------------------------------------------
 
     def next_deadline(self) -> float | None:
         """When advance() has something to do next (-inf: now); None: only a message can change that."""
-        if self._outbox or self.close is not None or self._due:
+        if self._outbox or self.close is not None or self._due or self._push:
             return -math.inf
         if self._streaming:
             return self._t0 + self._next / self.fps
@@ -328,16 +351,24 @@ class StreamSession:
             return out
         now += EARLY_S
         if not self._streaming:
+            self._push = False
             if now >= self._active + self.limits.idle_timeout_s:
                 self.close = Close(CLOSE_NORMAL, "idle timeout")
             return out
         fps, t0, nxt = self.fps, self._t0, self._next
-        if self._due:
-            self._due = False
+        if self._due or self._push:
+            # A frame at t = now; it also serves the grid's ticks passed by now (a late tick served on the grid's
+            # time would show a pushed write's face from before the write).
             t = now - EARLY_S
-            k = math.floor((now - t0) * fps) + 1
-            if k > nxt:
-                self._next = k
+            k = math.floor((now - t0) * fps)
+            if k >= nxt:
+                if not self._due:
+                    self._pending_skips += k - nxt
+                    self.skipped += k - nxt
+                self._next = k + 1
+            elif not self._due:
+                self._pushed = nxt
+            self._due = False
         elif now >= t0 + nxt / fps:
             k = math.floor((now - t0) * fps)
             if k > nxt:
@@ -349,6 +380,7 @@ class StreamSession:
             t = t0 + k / fps
         else:
             return out
+        self._push = False
         frame = self._frame(t)
         if frame is not None:
             out.append(frame)
