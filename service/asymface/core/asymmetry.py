@@ -134,9 +134,15 @@ def blend(vad: np.ndarray, inter_face: np.ndarray | float) -> np.ndarray:
     return out
 
 
-# (12,) 1.0 on the asymmetric FPAs, 0.0 elsewhere: Eq. 4's factor applies as 1 + mask * (factor - 1).
-_ASYMMETRIC_MASK = ASYMMETRIC.astype(np.float64)
-_ASYMMETRIC_MASK.setflags(write=False)
+def _runs(mask: np.ndarray) -> tuple[slice, ...]:
+    """The runs of True in a (12,) mask as slices: basic indexing views, where a boolean index copies."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return tuple(slice(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2], strict=True))
+
+
+# Columns of the five asymmetric FPAs (0:3, 6:8) and of the seven symmetric ones (3:6, 8:12).
+_ASYMMETRIC_RUNS = _runs(ASYMMETRIC)
+_SYMMETRIC_RUNS = _runs(~ASYMMETRIC)
 
 
 def lateralize(
@@ -149,19 +155,40 @@ def lateralize(
 
     valence: (..., 2), each side's own valence; bias, bias_valence_weight broadcast over (...).
     Returns a new array. The five asymmetric FPAs all range over [-1, 1], and the seven others keep their
-    (in-range) values, so one scalar clip to [-1, 1] after the product is the per-FPA clip.
+    (in-range) values, so one scalar clip to [-1, 1] of the five after the product is the per-FPA clip.
     """
     if _is_zero(bias):
         return np.array(fpa, dtype=np.float64)
+    factor = _factor(valence, bias, bias_valence_weight)
+    shape = np.broadcast_shapes(np.shape(fpa), factor.shape)
+    out = np.array(np.broadcast_to(fpa, shape), dtype=np.float64)
+    _scale_asymmetric(out, factor)
+    return out
+
+
+def _factor(valence: np.ndarray, bias: np.ndarray | float, c: np.ndarray | float) -> np.ndarray:
+    """(..., 2, 1) Eq. 4's factor per side, floored at 0, as 1 + (factor - 1): see _scale_asymmetric."""
     # Scalars broadcast as they are: np.ndim and np.expand_dims cost ~1 us each on a scalar.
     b = bias if isinstance(bias, float | int) else np.asarray(bias)[..., None, None]
-    c = bias_valence_weight
     c = c if isinstance(c, float | int) else np.asarray(c)[..., None, None]
-    factor = np.maximum(1.0 + _SIDE_SIGN * b * (1.0 - c * valence[..., None]), 0.0)  # (..., 2, 1)
-    out: np.ndarray = fpa * (1.0 + _ASYMMETRIC_MASK * (factor - 1.0))
-    np.minimum(out, 1.0, out=out)
-    np.maximum(out, -1.0, out=out)
-    return out
+    factor = np.maximum(1.0 + _SIDE_SIGN * b * (1.0 - c * valence[..., None]), 0.0)
+    # The factor was once applied to all twelve FPAs as 1 + mask * (factor - 1); on the five it is
+    # 1 + (factor - 1), which rounds differently from `factor`: kept, so faces keep their last bits.
+    factor -= 1.0
+    factor += 1.0
+    return factor
+
+
+def _scale_asymmetric(fpa: np.ndarray, factor: np.ndarray) -> None:
+    """fpa (..., 2, 12) *= factor (..., 2, 1) on the five asymmetric FPAs, clipped to [-1, 1]; in place.
+
+    The seven symmetric FPAs are left alone: a factor of exactly 1 and an in-range clip do not change them.
+    """
+    for cols in _ASYMMETRIC_RUNS:
+        part = fpa[..., cols]
+        np.multiply(part, factor, out=part)
+        np.minimum(part, 1.0, out=part)
+        np.maximum(part, -1.0, out=part)
 
 
 def compose(
@@ -182,17 +209,27 @@ def compose(
     Returns (vad, fpa): (..., 2, 3) VAD after edits, inter-face and clamp, and (..., 2, 12) FPAs
     ordered as PARTS. Inputs are never mutated.
     """
+    if symmetric_source not in SYMMETRIC_SOURCES:
+        raise InvalidParameter("symmetric_source", symmetric_source, f"must be one of {', '.join(SYMMETRIC_SOURCES)}")
     vad = blend(edit(base, delta, weight, both_delta, both_weight), inter_face)
     np.minimum(vad, 1.0, out=vad)  # the clamp to the cube; ufuncs, as np.clip costs more on small arrays
     np.maximum(vad, -1.0, out=vad)
-    fpa = predict(vad, beta)
-    if symmetric_source == "left":
-        shared = fpa[..., 0:1, :]
-    elif symmetric_source == "right":
-        shared = fpa[..., 1:2, :]
-    elif symmetric_source == "mean":
-        shared = fpa.mean(axis=-2, keepdims=True)
-    else:
-        raise InvalidParameter("symmetric_source", symmetric_source, f"must be one of {', '.join(SYMMETRIC_SOURCES)}")
-    fpa = np.where(ASYMMETRIC, fpa, shared)
-    return vad, lateralize(fpa, vad[..., 0], bias, bias_valence_weight)
+    fpa = predict(vad, beta)  # a new array: every step below works on it in place
+    # The seven symmetric FPAs take one value for both sides, written over column runs (views, not masks).
+    for cols in _SYMMETRIC_RUNS:
+        left, right = fpa[..., 0, cols], fpa[..., 1, cols]
+        if symmetric_source == "left":
+            right[...] = left
+        elif symmetric_source == "right":
+            left[...] = right
+        else:  # the mean of two, as np.mean computes it: (l + r) / 2
+            np.add(left, right, out=left)
+            np.divide(left, 2.0, out=left)
+            right[...] = left
+    if _is_zero(bias):
+        return vad, fpa
+    factor = _factor(vad[..., 0], bias, bias_valence_weight)
+    if factor.shape[:-2] != fpa.shape[:-2]:  # bias broadcasts the face over more leading axes than the VAD
+        fpa = np.array(np.broadcast_to(fpa, np.broadcast_shapes(fpa.shape, factor.shape)))
+    _scale_asymmetric(fpa, factor)
+    return vad, fpa

@@ -261,13 +261,17 @@ Locate = Callable[["_Packed", np.ndarray], np.ndarray]
 
 @dataclass(frozen=True, eq=False)
 class _Packed:
-    """R = 4N track rows padded to K keys, flattened to (R * K, ...) so that row r, key k is r * K + k."""
+    """R = 4N track rows padded to K keys, flattened to (R * K, ...) so that row r, key k is r * K + k.
+
+    Values and chords are column-major, (3, R * K): a gather then gives (3, T, R), whose every operation
+    loops over the T * R samples (numpy is slow on a trailing axis of 3, fast on long ones).
+    """
 
     k: int
     counts: np.ndarray  # (R,) int64 real keys per row
     times: np.ndarray  # (R, K) float64, +inf past a row's count
-    values: np.ndarray  # (R * K, 3) float64; a scalar track uses column 0
-    chords: np.ndarray  # (R * K, 3) float64
+    values: np.ndarray  # (3, R * K) float64; a scalar track uses column 0
+    chords: np.ndarray  # (3, R * K) float64
     spans: np.ndarray  # (R * K,) float64
     ease: np.ndarray  # (R * K,) int8
     duration: np.ndarray  # (N,) float64
@@ -298,8 +302,8 @@ class _Packed:
             k,
             _frozen(counts),
             _frozen(times),
-            _frozen(values.reshape(r * k, 3)),
-            _frozen(chords.reshape(r * k, 3)),
+            _frozen(np.ascontiguousarray(values.reshape(r * k, 3).T)),
+            _frozen(np.ascontiguousarray(chords.reshape(r * k, 3).T)),
             _frozen(spans.reshape(r * k)),
             _frozen(ease.reshape(r * k)),
             _frozen(duration),
@@ -312,17 +316,17 @@ class _Packed:
         wrap = self.loop & (self.duration > 0)
         t = np.where(wrap & (t >= 0), np.mod(t, np.where(wrap, self.duration, 1.0)), t)
         rows = np.repeat(t, len(_TRACKS), axis=1)  # (T, 4N), flow-major like the rows
-        out = self._interpolate(rows, locate(self, rows)).reshape(t.shape[0], n, len(_TRACKS), 3)
-        return FlowSample(
-            vad=np.clip(out[:, :, 0:2, :], *_UNIT),
-            bias=np.clip(out[:, :, 2, 0], *BIAS_RANGE),
-            inter_face=np.clip(out[:, :, 3, 0], *INTER_FACE_RANGE),
+        out = self._interpolate(rows, locate(self, rows)).reshape(3, t.shape[0], n, len(_TRACKS))
+        return FlowSample(  # vad is a column-major (T, N, 2, 3): the layout stream.pose.faces loops fastest over
+            vad=np.clip(out[:, :, :, 0:2].transpose(1, 2, 3, 0), *_UNIT),
+            bias=np.clip(out[0, :, :, 2], *BIAS_RANGE),
+            inter_face=np.clip(out[0, :, :, 3], *INTER_FACE_RANGE),
         )
 
     def _interpolate(self, t: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """t (T, R) seconds, idx (T, R) index of the last key <= t in its row (-1 before the first).
 
-        Returns (T, R, 3) float64, unclamped.
+        Returns (3, T, R) float64 (column-major, as `values`), unclamped.
         """
         inside = (idx >= 0) & (idx < self.counts - 1)  # else hold: before the first key or after the last
         i = np.maximum(idx, 0)
@@ -332,25 +336,25 @@ class _Packed:
         h = np.where(inside, self.times.ravel()[base + j] - ti, 1.0)  # > 0 inside: equal times are skipped
         u = np.clip(np.where(inside, (t - ti) / h, 0.0), 0.0, 1.0)
         fi, fj = base + i, base + j
-        p0, p1 = self.values[fi], self.values[fj]
+        p0, p1 = self.values[:, fi], self.values[:, fj]
         code = self.ease[fi]
         w = np.select([code == _LINEAR, code == _SMOOTH], [u, u * u * (3.0 - 2.0 * u)], 0.0)  # step: 0
-        out: np.ndarray = p0 + w[..., None] * (p1 - p0)
+        out: np.ndarray = p0 + w * (p1 - p0)
         cubic = code == _CUBIC
         if cubic.any():
             # Cubic Hermite with h * tangent = chord * (h / span); inside a segment both spans are >= h > 0.
             si, sj = self.spans[fi], self.spans[fj]
-            ri = np.divide(h, si, out=np.zeros_like(h), where=inside & (si > 0))[..., None]
-            rj = np.divide(h, sj, out=np.zeros_like(h), where=inside & (sj > 0))[..., None]
-            uu = u[..., None]
+            ri = np.divide(h, si, out=np.zeros_like(h), where=inside & (si > 0))
+            rj = np.divide(h, sj, out=np.zeros_like(h), where=inside & (sj > 0))
+            uu = u
             u2, u3 = uu * uu, uu * uu * uu
             hermite = (
                 (2 * u3 - 3 * u2 + 1) * p0
-                + (u3 - 2 * u2 + uu) * ri * self.chords[fi]
+                + (u3 - 2 * u2 + uu) * ri * self.chords[:, fi]
                 + (3 * u2 - 2 * u3) * p1
-                + (u3 - u2) * rj * self.chords[fj]
+                + (u3 - u2) * rj * self.chords[:, fj]
             )
-            out = np.where(cubic[..., None], hermite, out)
+            out = np.where(cubic, hermite, out)
         return out
 
 
@@ -362,8 +366,22 @@ def _locate_sorted(packed: _Packed, t: np.ndarray) -> np.ndarray:
     return idx
 
 
+#: Key counts up to which _locate_bisect counts keys instead of bisecting: K compare-and-adds beat
+#: log2(K) bisection steps of five operations each while K is small (most live flows have a few keys).
+_COUNT_KEYS = 8
+
+
 def _locate_bisect(packed: _Packed, t: np.ndarray) -> np.ndarray:
-    """Vectorized upper-bound bisection of every (time, row) pair at once; log2(K) steps, no per-item loop."""
+    """Vectorized upper-bound search of every (time, row) pair at once; no per-item loop.
+
+    The index of the last key <= t is the number of keys <= t, less one (times are sorted and padded with
+    +inf): counted over the K key columns for small K, else by bisection in log2(K) steps.
+    """
+    if packed.k <= _COUNT_KEYS:
+        idx = np.full(t.shape, -1, dtype=np.intp)
+        for key in packed.times.T:  # a loop over key columns, not over times or rows
+            idx += key <= t
+        return idx
     flat = packed.times.ravel()
     base = np.arange(t.shape[1]) * packed.k
     lo = np.zeros(t.shape, dtype=np.intp)

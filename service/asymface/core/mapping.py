@@ -43,8 +43,16 @@ def predict(vad: np.ndarray, beta: np.ndarray) -> np.ndarray:
 
     vad: (..., 3) float64, [v, a, d]. Returns (..., 12) float64, ordered as PARTS. Eq. 3 keeps |y| <= 1
     on the VAD cube, so in practice only the [0, 1] FPAs (5, 6, 11, 12) clip, at 0.
+
+    The K = 3 contraction is np.einsum's own loop, not matmul: matmul hands a crowd to BLAS, whose threads
+    spin beside the event loop on every call (OpenBLAS took two cores for a 20,000-avatar tick) and whose
+    kernel (FMA or not) sets the last bit by machine. einsum sums v b_v + a b_a + d b_d in that order, on one
+    thread, the same for one face or a crowd; it differs from a FMA matmul by at most an ulp. The result keeps
+    the memory layout of `vad` (a crowd passed column-major stays so, for the long inner loops that follow).
     """
-    y: np.ndarray = np.asarray(vad, dtype=np.float64) @ beta
+    x = np.asarray(vad, dtype=np.float64)
+    y = np.empty_like(x, shape=(*x.shape[:-1], beta.shape[-1]))
+    np.einsum("...k,kj->...j", x, beta, out=y)
     np.minimum(y, FPA_HIGH, out=y)  # np.clip, with two ufuncs: the same values, less overhead per call
     np.maximum(y, FPA_LOW, out=y)
     return y

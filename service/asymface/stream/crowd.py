@@ -15,6 +15,10 @@ Readings made here:
   settles). A settled face is computed once, when the state is written, and gathered from `rest_fpa`;
   each evaluation computes only the moving avatars, all of them (of every view passed) in one
   stream.pose.faces call, which is one asymmetry.compose call.
+- Speed of a tick: View.poses returns its poses column-major (see stream.pose.faces), and a view keeps,
+  with its FlowBank, its flow avatars' start times; both are rebuilt when `flows_generation` or
+  `generation` changes, which every write that starts, replaces or stops a flow does. A view whose every
+  requested avatar plays a flow copies the bank's sample as it is, without gathering by position.
 - Writes carry a revision; a crowd applies a state only when its rev is newer than the one it holds
   (and a removal only when not older), so replicas fed the same writes in any order converge.
 - Layering: each state carries the avatar's region weights and speaking flag (they scale its retargeting
@@ -478,6 +482,7 @@ class View:
         self._bank_key: tuple[int, int] = (-1, -1)
         self._bank: FlowBank | None = None
         self._flow_at = np.zeros(0, dtype=np.intp)  # positions (in the view) of its flow rows
+        self._flow_start = np.zeros(0)  # their states' start times
 
     @property
     def ids(self) -> list[str]:
@@ -522,9 +527,14 @@ class View:
         return settle
 
     def poses(self, t: float, at: np.ndarray | None = None) -> np.ndarray:
-        """(K, 10) float64 poses at t of the view's avatars at positions `at` (default: all)."""
+        """(K, 10) float64 poses at t of the view's avatars at positions `at` (default: all), column-major.
+
+        Column-major (a (10, K) array seen as (K, 10)) so that stream.pose.faces loops over the avatars.
+        """
         c = self.crowd
-        dest = np.array(self.take(c.target, at))  # a copy: flows write into it
+        target = self.take(c.target, at)
+        dest = np.empty((POSE_SIZE, len(target))).T  # a copy (flows write into it), column-major
+        dest[...] = target
         if c.flow_count:
             self._flows_into(dest, np.arange(len(self._ids)) if at is None else at, t)
         span = self.take(c.span, at)
@@ -540,6 +550,8 @@ class View:
             self._flow_at = np.flatnonzero(c.has_flow[rows])
             flows = [c.flow_of(int(rows[p])) for p in self._flow_at]
             self._bank = FlowBank(flows) if flows else None
+            # A flow's start changes only with a write of its avatar, which changes flows_generation.
+            self._flow_start = c.start[rows[self._flow_at]]
             self._bank_key = key
         if self._bank is None:
             return
@@ -549,7 +561,13 @@ class View:
         hit = self._flow_at[col] == pos
         if not hit.any():
             return
-        s = self._bank.sample((t - c.start[rows[self._flow_at]])[None, :])
+        s = self._bank.sample((t - self._flow_start)[None, :])
+        if pos.size == self._flow_at.size and hit.all():
+            # Every requested avatar plays a flow, in bank order (pos is sorted): write the sample as it is.
+            dest[:, 0:6].reshape(-1, 2, 3)[...] = s.vad[0]
+            dest[:, 6] = s.inter_face[0]
+            dest[:, 7] = s.bias[0]
+            return
         k = col[hit]
         d = dest[hit]
         d[:, 0:6] = s.vad[0, k].reshape(-1, 6)

@@ -93,7 +93,8 @@ def encode_records(index: np.ndarray, fpa: np.ndarray) -> bytes:
     n = len(index)
     records = np.empty(n, dtype=RECORD)
     records["index"] = index
-    records["fpa"] = np.reshape(fpa, (n, FLOATS_PER_AVATAR))
+    # One cast-and-copy pass straight into the records, whatever the layout of `fpa` (evaluate's is column-major).
+    records["fpa"].reshape(np.shape(fpa))[...] = fpa
     return records.tobytes()
 
 

@@ -108,9 +108,14 @@ def ease_weight(code: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """a * (1 - w) + b * w on (..., 10) poses with w (...): exact at w = 0 and w = 1."""
+    """a * (1 - w) + b * w on (..., 10) poses with w (...): exact at w = 0 and w = 1.
+
+    The result has b's memory layout (a crowd's poses come column-major from View.poses, see faces).
+    """
     ww = np.expand_dims(w, -1)
-    out: np.ndarray = a * (1.0 - ww) + b * ww
+    out: np.ndarray = np.empty_like(b, shape=np.broadcast_shapes(a.shape, b.shape, ww.shape))
+    np.multiply(a, 1.0 - ww, out=out)
+    out += b * ww
     return out
 
 
@@ -119,6 +124,10 @@ def faces(pose: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns (vad, fpa): (..., 2, 3) VAD after inter-face and clamp, (..., 2, 12) FPAs ordered as PARTS,
     sides (left, right). Never mutates `pose`.
+
+    Speed: the arrays come back in the memory layout of `pose`. numpy is fast on long inner loops only, and
+    a row-major crowd's trailing axes are 2, 3 and 12 long; so View.poses hands over a crowd column-major
+    (a (10, N) array seen as (N, 10)) and every step of compose then loops over the N avatars.
     """
     lead = pose.shape[:-1]
     base = pose[..., 0:6].reshape(*lead, 2, 3)

@@ -1,0 +1,133 @@
+"""In-process micro-benchmark of one stream tick for a crowd: evaluate, binary encode, and the session's frame.
+
+Only measures; never used by the tests. Deterministic (seeded crowd, fake clock), no sockets, no servers.
+
+    PYTHONPATH=service .venv/bin/python bench/crowd.py                      # 20,000 avatars, every state
+    PYTHONPATH=service .venv/bin/python bench/crowd.py --avatars 100000 --states flows --ticks 100
+
+The crowd is the one bench/stream.py's `populate()` writes to Redis, built here in memory: N avatars with
+random sides, "moving" in an hour-long transition, playing "flows" (looping two-key flows, 1-7 s), or at
+"rest" (their transition ended). One StreamSession (binary, 60 Hz) subscribes to all of them, and the
+ticks run at advancing t on the 60 Hz grid. Per tick and state:
+- evaluate: stream.crowd.evaluate(views, t), the faces;
+- encode: stream.frames.encode_records of those faces;
+- tick: StreamSession.advance(t), which is _frame(t) (evaluate + encode + header, or the reused rest
+  frame) plus the `ended` check: the real per-tick path of a session.
+Each is the median and p99 of wall-clock ms over the ticks, with the median's share of the 16.7 ms
+budget; `cpu` is the process CPU ms per tick of the tick loop, which exceeds the wall time when
+threads (OpenBLAS) work in parallel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from asymface.core.flows import parse_flow
+from asymface.core.samples import PUBLISHED_BETA
+from asymface.stream.crowd import AvatarState, Crowd, evaluate
+from asymface.stream.frames import encode_records
+from asymface.stream.pose import parse_target
+from asymface.stream.session import StreamSession
+
+FPS = 60
+BUDGET_MS = 1000.0 / FPS
+T0 = 1_700_000_000.0  # a wall-clock time, as the service passes them
+STATES = ("moving", "flows", "rest")
+
+
+def _no_keywords(word: str) -> tuple[float, float, float]:
+    raise AssertionError("the bench crowd uses VAD points only")
+
+
+def populate(n: int, kind: str) -> tuple[Crowd, list[str]]:
+    """A crowd of n avatars in state `kind`, written as bench/stream.py's populate() writes them (rev 1)."""
+    scratch = Crowd(PUBLISHED_BETA)  # populate() derives every state from an empty crowd: origin neutral
+    rng = np.random.default_rng(1)
+    ids = [f"c{i}" for i in range(n)]
+    states: list[AvatarState] = []
+    for i, avatar_id in enumerate(ids):
+        v = rng.uniform(-1, 1, 6).round(3).tolist()
+        if kind == "flows":
+            flow = parse_flow(
+                {
+                    "left": [{"t": 0, "emotion": {"vad": v[:3]}}, {"t": 1 + i % 7, "emotion": {"vad": v[3:]}}],
+                    "right": [{"t": 0, "emotion": {"vad": v[3:]}}, {"t": 2, "emotion": {"vad": v[:3]}}],
+                    "loop": True,
+                },
+                _no_keywords,
+            )
+            state = scratch.playback(
+                avatar_id, flow, T0, 3600, transition_s=0, ease=1, bias_valence_weight=0.25, symmetric_mix=0
+            )
+        else:
+            doc = {"left": {"vad": v[:3]}, "right": {"vad": v[3:]}, "transition_s": 3600}
+            start = T0 - (3600 if kind == "rest" else 0)
+            state = scratch.transition(avatar_id, parse_target(doc, _no_keywords), start, 86400)
+        states.append(AvatarState(**{**state.__dict__, "rev": 1}))
+    crowd = Crowd(PUBLISHED_BETA)
+    crowd.upsert(states)
+    return crowd, ids
+
+
+def session_over(crowd: Crowd, ids: list[str]) -> StreamSession:
+    """A binary 60 Hz session subscribed to `ids`, its replies drained and its first full frame sent."""
+    s = StreamSession(crowd, _no_keywords, now=T0)
+    s.receive('{"type":"hello","fps":60,"encoding":"binary"}', T0)
+    s.receive('{"type":"subscribe","avatars":[' + ",".join(f'"{i}"' for i in ids) + "]}", T0)
+    s.advance(T0)
+    return s
+
+
+def timed(ticks: int, step: Callable[[float], object]) -> tuple[list[float], float]:
+    """Wall ms of step(t) per tick on the 60 Hz grid, and the process CPU ms per tick."""
+    ms = []
+    cpu0 = time.process_time()
+    for k in range(1, ticks + 1):
+        t = T0 + k / FPS
+        start = time.perf_counter()
+        step(t)
+        ms.append((time.perf_counter() - start) * 1e3)
+    return ms, (time.process_time() - cpu0) * 1e3 / ticks
+
+
+def p99(ms: list[float]) -> float:
+    return sorted(ms)[min(len(ms) - 1, int(0.99 * len(ms)))]
+
+
+def measure(kind: str, n: int, ticks: int) -> dict[str, tuple[list[float], float]]:
+    """{part: (wall ms per tick, cpu ms per tick)} for evaluate, encode and the session's tick."""
+    crowd, ids = populate(n, kind)
+    session = session_over(crowd, ids)
+    views = session._views()  # the session's own views: the same row and flow-bank caches as its ticks use
+    index = np.arange(len(ids))
+    fpa = evaluate(views, T0)[1]
+    parts = {
+        "evaluate": timed(ticks, lambda t: evaluate(views, t)),
+        "encode": timed(ticks, lambda t: encode_records(index, fpa)),  # the faces of t = T0, encoded
+        "tick": timed(ticks, session.advance),
+    }
+    assert session.skipped == 0, "the tick loop must land on the grid"
+    return parts
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--avatars", type=int, default=20_000)
+    parser.add_argument("--ticks", type=int, default=300, help="ticks timed per state and part")
+    parser.add_argument("--states", nargs="+", choices=STATES, default=list(STATES))
+    args = parser.parse_args()
+    print(f"{args.avatars:,} avatars, {args.ticks} ticks per row, budget {BUDGET_MS:.1f} ms per tick")
+    print(f"{'state':8} {'part':9} {'median ms':>10} {'p99 ms':>8} {'budget':>7} {'cpu ms':>7}")
+    for kind in args.states:
+        for part, (ms, cpu) in measure(kind, args.avatars, args.ticks).items():
+            median = statistics.median(ms)
+            print(f"{kind:8} {part:9} {median:10.2f} {p99(ms):8.2f} {median / BUDGET_MS:7.1%} {cpu:7.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
