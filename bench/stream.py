@@ -1,21 +1,53 @@
 """Streaming benchmark: WebSocket fan-out against a bare FastAPI baseline, a 20,000-avatar crowd, PUT latency.
 
 Only measures; never used by the tests. Servers run as uvicorn subprocesses on 127.0.0.1 and are always
-stopped; the load client is this process (it shares the machine's cores, as any local run does), and it
-counts bytes instead of parsing frames so that it costs the server as little of the machine as it can.
+stopped; the load client is this process, on uvloop when it is importable (it shares the machine's cores, as
+any local run does), and it counts bytes instead of parsing frames so that it takes as little of the machine
+from the server as it can.
 
-    PYTHONPATH=service .venv/bin/python bench/stream.py            # everything, about two minutes
+    PYTHONPATH=service .venv/bin/python bench/stream.py            # everything, about three minutes
+    PYTHONPATH=service .venv/bin/python bench/stream.py --quick    # about two minutes
     PYTHONPATH=service .venv/bin/python bench/stream.py --only fanout --quick
 
-Scenarios (each window a few seconds):
-- fanout: N connections each receiving one avatar's 124-byte binary frame at 60 Hz, from a bare FastAPI
-  app sending a precomputed frame (the baseline) and from asymface; N steps up while the server answers
-  >= 95% of the ticks below 0.95 cores (see SUSTAINED). The figures: the ratio of the largest sustained
-  N (goal >= 0.8), and the server's CPU per frame sent.
-- crowd: one connection subscribed to 20,000 avatars at 60 Hz (loaded through Redis), all moving
-  (long transitions), all playing looping flows, and all at rest; missed ticks (goal < 1%).
-- latency: PUT -> the first frame showing it, p50/p99, on one instance (memory hub) and across two
-  instances through Redis (goal: one tick + 5 ms at p99, 21.7 ms at 60 Hz).
+Scenarios:
+- fanout: N connections each receiving one avatar's 124-byte binary frame at 60 Hz, from a bare FastAPI app
+  sending a precomputed frame (the baseline) and from asymface. The figures: the ratio of the largest
+  sustained N (goal >= 0.8), and server CPU per frame sent, asymface / baseline at the same N (CPU_AT).
+- crowd: one connection subscribed to 20,000 avatars at 60 Hz (loaded through Redis), all moving (long
+  transitions), all playing looping flows, and all at rest; missed ticks (goal < 1%) and server CPU in cores
+  (all threads: above 1.00 the server used more than one core).
+- latency: PUT -> the first frame showing it, p50/p99 over n samples (250 with --quick, 600 without), on one
+  instance (memory hub) and across two instances through Redis (goal: one tick + 5 ms at p99, 21.7 ms).
+
+How fanout judges N (the same for both servers):
+- Search: N goes up by STRIDE from STRIDE to the first N not sustained, then bisects between the last sustained
+  and the first failed N until they are RESOLUTION apart; both ends are printed, and the ratio's bracket.
+  Connections stay open from one step to the next (a step opens or closes only the difference).
+- A step is WINDOWS back-to-back windows; it is sustained when most of them are (one disturbed window does not
+  decide). A window is sustained when on time >= SUSTAINED and server CPU <= SATURATED cores.
+- Windows: each window is cut by two GET /readyz answers on one keep-alive connection of the client's own event
+  loop. When an answer ends, in that same callback, the client reads the time, the server's CPU time and every
+  connection's byte count, and the answer carries the server's frame counters: all four describe the same
+  instant up to the answer's way back, and that delay is about the same at both ends of a window. Every share is of
+  n * FPS * elapsed ticks and capped at 100%. The baseline keeps the same totals (frames, late) and serves them
+  on the same path, so both are measured identically.
+- Three shares are printed; "on time" is judged:
+  - served: frames sent + ticks dropped. asymface never queues frames: a wake-up more than a tick late sends
+    the latest frame and counts the ticks passed over as `skipped`, so frames + skipped is every tick elapsed
+    whenever its loop comes round at all; served cannot fail for asymface, only the CPU cap could, while the
+    baseline fails it when its throughput falls behind. Not a fair test.
+  - delivered: frames the client received. The same count for both, but not the same rule: a late baseline
+    wake-up sends its late frames in a burst, which delivered credits, while asymface's dropped ticks count
+    against it, though the client of either sees one fresh face at that moment. Biased against asymface.
+  - on time: frames sent less than a tick after their tick. Every frame asymface sends is (a tick it reaches
+    late is dropped instead), the baseline counts the frames it sends a tick or more late (`late`), so on time is
+    delivered without the baseline's late frames, served without asymface's dropped ticks: a late wake-up costs
+    both servers the same. It is the one rule both servers can fail for the same reason, so it is the one judged.
+  `--judge served` or `--judge delivered` judges another share instead, for comparison.
+  SUSTAINED is 90%, not 95%: on a shared 2-core VM even the baseline, at half a core, sends 4-10% of its frames
+  a tick late (the client shares the cores; `steal` is the CPU the hypervisor took, machine-wide).
+- CPU per frame: server CPU seconds over all of a step's windows / frames sent in them. It hardly moves when
+  other processes take CPU time (they lower throughput, not CPU per frame), so it is the steadier figure.
 """
 
 from __future__ import annotations
@@ -24,7 +56,10 @@ import argparse
 import asyncio
 import base64
 import contextlib
+import importlib.util
+import itertools
 import json
+import math
 import os
 import shutil
 import socket
@@ -35,8 +70,8 @@ import sys
 import tempfile
 import time
 import uuid
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Generator, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,12 +84,17 @@ UVICORN = ("--loop", "uvloop", "--http", "httptools", "--no-access-log", "--log-
 FPS = 60
 FRAME_BYTES = 124  # one avatar: 24-byte header + 100-byte record
 WIRE_BYTES = FRAME_BYTES + 2  # plus the 2-byte WebSocket header of a server frame under 126 bytes
-#: Sustained: the server answers at least this share of n * FPS ticks while using at most SATURATED cores.
-#: A tick is answered by a frame, or for asymface by a counted skip: when a wake-up comes more than a tick
-#: late (on a shared machine, many do) the baseline sends its late frames in a burst, asymface sends the
-#: latest frame and counts the dropped tick (frames never queue). Delivered frames are printed too.
-SUSTAINED = 0.95
+#: A window is sustained when at least this share of its n * FPS ticks got a frame on time (sent less than a tick
+#: after the tick) while the server used at most SATURATED cores; a step (one N) is sustained when most of its
+#: WINDOWS windows are. The module docstring says why on time, rather than served or delivered, and why 90%.
+SUSTAINED = 0.90
 SATURATED = 0.95
+WINDOWS = 3  # back-to-back windows per step, judged 2 of 3
+SETTLE_S = 0.5  # after opening or closing connections, before the first window
+PROBE_TIMEOUT_S = 5.0  # a stats answer slower than this fails the step
+STRIDE = 250  # the search steps N up by this much to the first failure, then bisects ...
+RESOLUTION = 64  # ... until the last sustained and the first failed N are at most this far apart
+CPU_AT = (250, 500)  # N at which server CPU per frame is compared (both servers sustain them comfortably)
 
 
 # --- the baseline: a bare FastAPI fan-out of a precomputed frame (nothing of asymface) ----------------
@@ -65,6 +105,13 @@ def baseline_factory() -> Any:
     frame = struct.pack("<2sBBIdIHH", b"AF", 1, 0, 0, 0.0, 1, 24, 0) + struct.pack("<I24f", 0, *([0.25] * 24))
     assert len(frame) == FRAME_BYTES
     app = FastAPI()
+    # The benchmark's only addition: totals in the shape of asymface's /readyz `stream`, where `late` counts the
+    # frames sent a tick or more after their tick (asymface drops such a tick and counts it in `skipped`).
+    stream = {"frames": 0, "late": 0, "skipped": 0}
+
+    @app.get("/readyz")
+    async def readyz() -> dict[str, Any]:
+        return {"stream": stream}
 
     @app.websocket("/v1/stream")
     async def fanout(websocket: WebSocket) -> None:
@@ -74,9 +121,13 @@ def baseline_factory() -> Any:
         with contextlib.suppress(WebSocketDisconnect, OSError):
             while True:
                 k += 1
-                delay = start + k / FPS - loop.time()
+                due = start + k / FPS
+                delay = due - loop.time()
                 if delay > 0:
                     await asyncio.sleep(delay)
+                if loop.time() - due >= 1 / FPS:
+                    stream["late"] += 1
+                stream["frames"] += 1
                 await websocket.send_bytes(frame)
 
     return app
@@ -151,6 +202,22 @@ def ours(env: dict[str, str] | None = None) -> contextlib.AbstractContextManager
     return uvicorn("asymface.api.app:factory", env={"ASYMFACE_WS_MAX_CONNECTIONS": "20000", **(env or {})})
 
 
+# --- the load client: this process, on uvloop when it is importable -------------------------------------
+
+
+def client_runner() -> asyncio.Runner:
+    """An event loop for the load client: uvloop if importable (it spends less CPU per byte), else asyncio's."""
+    try:
+        import uvloop
+    except ImportError:
+        return asyncio.Runner()
+    return asyncio.Runner(loop_factory=uvloop.new_event_loop)
+
+
+def client_loop_name() -> str:
+    return "uvloop" if importlib.util.find_spec("uvloop") else "asyncio"
+
+
 # --- a cheap WebSocket client: handshake, two masked text messages, then it only counts bytes -----------
 
 
@@ -199,97 +266,327 @@ class Counter(asyncio.Protocol):
         if not self.opened.done():
             self.opened.set_exception(ConnectionError("closed during the handshake"))
 
+    def abort(self) -> None:
+        if self.transport is not None:
+            self.transport.abort()
 
-async def open_counters(port: int, n: int, messages: list[str]) -> list[Counter]:
-    loop = asyncio.get_running_loop()
-    gate = asyncio.Semaphore(100)
 
-    async def one() -> Counter:
-        async with gate:
-            opened: asyncio.Future[None] = loop.create_future()
-            _, proto = await loop.create_connection(lambda: Counter(messages, opened), HOST, port)
-            await asyncio.wait_for(opened, 30)
-            return proto
+class Pool:
+    """The open connections of one server; grown and shrunk between steps, so a step opens only the difference."""
 
-    return list(await asyncio.gather(*(one() for _ in range(n))))
+    def __init__(self, port: int, messages: list[str]) -> None:
+        self.port = port
+        self.messages = messages
+        self.counters: list[Counter] = []
+
+    async def resize(self, n: int, timeout: float = 30.0) -> None:
+        """Open or abort connections until n are open; raises (after `timeout` at most) when that fails."""
+        for c in self.counters[n:]:
+            c.abort()
+        del self.counters[n:]
+        loop = asyncio.get_running_loop()
+        gate = asyncio.Semaphore(100)
+
+        def made(opened: asyncio.Future[None]) -> Counter:
+            counter = Counter(self.messages, opened)
+            self.counters.append(counter)  # before the handshake ends, so that close() aborts it whatever happens
+            return counter
+
+        async def one() -> None:
+            async with gate:
+                opened: asyncio.Future[None] = loop.create_future()
+                await loop.create_connection(lambda: made(opened), HOST, self.port)
+                await opened
+
+        try:
+            async with asyncio.timeout(timeout), asyncio.TaskGroup() as group:  # one failure cancels the others
+                for _ in range(n - len(self.counters)):
+                    group.create_task(one())
+        except ExceptionGroup as errors:
+            raise errors.exceptions[0] from None
+
+    def close(self) -> None:
+        for c in self.counters:
+            c.abort()
+        self.counters.clear()
+
+
+# --- the measurement window: one snapshot of client bytes, server CPU and server counters ---------------
+
+
+def stolen_seconds() -> float:
+    """CPU time the hypervisor gave to others (all cores, /proc/stat `steal`): a VM's noise, printed per step."""
+    fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
+@dataclass
+class Snapshot:
+    t: float  # time.monotonic() when the stats response ended
+    cpu: float  # the server's CPU seconds (all its threads), read at that moment
+    steal: float  # stolen_seconds() at that moment
+    received: list[int]  # bytes received by each connection, read at that moment
+    frames: int  # /readyz stream.frames: frames sent
+    skipped: int  # /readyz stream.skipped: ticks dropped (asymface; the baseline never drops one)
+    late: int  # /readyz stream.late: frames sent a tick or more late (the baseline; asymface never sends one)
+
+
+class Probe(asyncio.Protocol):
+    """A keep-alive HTTP/1.1 connection for GET /readyz on the client's own event loop (no thread, no new
+    connection per request). The time, the server's CPU and every connection's byte count are read in the very
+    callback that completes the response, before anything else runs in this process: as close as a client can
+    get to the moment the server read its counters (it sends them right after). Both servers are probed the
+    same way, so both servers' windows are cut the same way."""
+
+    def __init__(self, server: Server, pool: Pool) -> None:
+        self.server = server
+        self.pool = pool
+        self.transport: asyncio.Transport | None = None
+        self.buffer = b""
+        self.pending: asyncio.Future[Snapshot] | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def snapshot(self) -> asyncio.Future[Snapshot]:
+        assert self.transport is not None and (self.pending is None or self.pending.done())
+        self.pending = asyncio.get_running_loop().create_future()
+        self.buffer = b""
+        self.transport.write(f"GET /readyz HTTP/1.1\r\nHost: {HOST}\r\n\r\n".encode())
+        return self.pending
+
+    def data_received(self, data: bytes) -> None:
+        self.buffer += data
+        end = self.buffer.find(b"\r\n\r\n")
+        if end < 0 or self.pending is None or self.pending.done():
+            return
+        head = self.buffer[:end].decode("latin-1").lower().split("\r\n")
+        length = next((int(h.split(":", 1)[1]) for h in head if h.startswith("content-length:")), 0)
+        if len(self.buffer) < end + 4 + length:
+            return
+        t, cpu, steal = time.monotonic(), self.server.cpu_seconds(), stolen_seconds()
+        received = [c.received for c in self.pool.counters]
+        try:
+            stream = json.loads(self.buffer[end + 4 : end + 4 + length])["stream"]
+            counts = int(stream["frames"]), int(stream.get("skipped", 0)), int(stream.get("late", 0))
+        except (ValueError, KeyError, TypeError) as exc:
+            self.pending.set_exception(RuntimeError(f"no stream totals on /readyz: {self.buffer[:80]!r} ({exc})"))
+            return
+        self.pending.set_result(Snapshot(t, cpu, steal, received, *counts))
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self.pending is not None and not self.pending.done():
+            self.pending.set_exception(ConnectionError("the stats connection closed"))
+
+
+@dataclass
+class Window:
+    """One window; every share is of the n * FPS * elapsed ticks and capped at 1 (what was possible)."""
+
+    elapsed: float  # seconds between the two snapshots
+    served: float  # ticks the server answered: frames sent (late ones too) + ticks it dropped
+    on_time: float  # frames sent less than a tick after their tick (a dropped tick or a late frame is not): judged
+    delivered: float  # frames the client received (its byte count / WIRE_BYTES)
+    slowest: float  # the slowest connection's delivered share
+    cpu: float  # server CPU over the window, cores
+    steal: float  # machine-wide CPU stolen by the hypervisor over the window, cores
+    sent: int  # frames sent
+    cpu_s: float  # server CPU seconds
+
+    def sustained(self, judged: str = "on_time") -> bool:
+        share: float = getattr(self, judged)
+        return share >= SUSTAINED and self.cpu <= SATURATED
+
+
+def window_between(a: Snapshot, b: Snapshot, n: int) -> Window:
+    elapsed = b.t - a.t
+    ticks = FPS * elapsed
+    per = [(y - x) / WIRE_BYTES for x, y in zip(a.received, b.received, strict=True)]
+    sent = b.frames - a.frames
+    return Window(
+        elapsed,
+        served=min(1.0, (sent + b.skipped - a.skipped) / (n * ticks)),
+        on_time=min(1.0, (sent - (b.late - a.late)) / (n * ticks)),
+        delivered=min(1.0, sum(per) / (n * ticks)),
+        slowest=min(1.0, min(per, default=0.0) / ticks),
+        cpu=(b.cpu - a.cpu) / elapsed,
+        steal=(b.steal - a.steal) / elapsed,
+        sent=sent,
+        cpu_s=b.cpu - a.cpu,
+    )
 
 
 @dataclass
 class Step:
+    """One N: WINDOWS windows; sustained when most of them are. The shares are medians over the windows."""
+
     n: int
-    delivered: float  # frames received / (n * FPS * window)
-    served: float  # ticks the server answered (frames, or counted skips) / (n * FPS * window)
-    slowest: float  # the slowest connection's delivered share
-    cpu: float  # server CPU, cores
-    us_per_frame: float  # server CPU per frame sent
+    sustained: bool = False
+    passed: int = 0  # windows sustained
+    served: float = 0.0
+    on_time: float = 0.0
+    delivered: float = 0.0
+    slowest: float = 0.0
+    cpu: float = 0.0
+    steal: float = 0.0
+    us_per_frame: float = 0.0  # server CPU per frame sent, over all the windows together
+    windows: list[Window] = field(default_factory=list)
+    error: str = ""
 
 
-def _stream_stats(port: int) -> tuple[int, int]:
-    import httpx
-
-    doc = httpx.get(f"http://{HOST}:{port}/readyz", timeout=10).json()["stream"]
-    return int(doc["frames"]), int(doc["skipped"])
-
-
-async def fanout_step(server: Server, n: int, window: float, messages: list[str], stats: bool) -> Step:
-    """One window of n connections; `stats`: the server reports frames and skipped ticks on /readyz."""
+async def fanout_step(server: Server, pool: Pool, n: int, window: float, judged: str) -> Step:
+    """WINDOWS back-to-back windows of `window` seconds with n connections open (the pool resized to n)."""
     try:
-        counters = await open_counters(server.port, n, messages)
-    except (TimeoutError, OSError, RuntimeError) as exc:
-        print(f"  could not open {n} connections ({type(exc).__name__}): counted as not sustained")
-        return Step(n, 0.0, 0.0, 0.0, 0.0, 0.0)
+        await pool.resize(n)
+    except (TimeoutError, OSError, RuntimeError, ConnectionError) as exc:
+        pool.close()
+        await asyncio.sleep(SETTLE_S)
+        return Step(n, error=f"could not open {n} connections ({type(exc).__name__})")
+    await asyncio.sleep(SETTLE_S)
+    loop = asyncio.get_running_loop()
     try:
-        await asyncio.sleep(0.5)
-        before = [c.received for c in counters]
-        s0 = await asyncio.to_thread(_stream_stats, server.port) if stats else (0, 0)
-        cpu0, t0 = server.cpu_seconds(), time.monotonic()
-        await asyncio.sleep(window)
-        elapsed = time.monotonic() - t0
-        cpu = (server.cpu_seconds() - cpu0) / elapsed
-        s1 = await asyncio.to_thread(_stream_stats, server.port) if stats else (0, 0)
-        rates = [(c.received - b) / WIRE_BYTES / elapsed for c, b in zip(counters, before, strict=True)]
-        delivered = sum(rates) / (n * FPS)
-        sent = (s1[0] - s0[0]) if stats else delivered * n * FPS * elapsed
-        served = ((s1[0] - s0[0]) + (s1[1] - s0[1])) / (n * FPS * elapsed) if stats else delivered
-        return Step(n, delivered, served, min(rates) / FPS, cpu, cpu * elapsed / max(sent, 1) * 1e6)
+        _, probe = await loop.create_connection(lambda: Probe(server, pool), HOST, server.port)
+    except OSError as exc:
+        return Step(n, error=f"no stats connection ({type(exc).__name__})")
+    try:
+        snaps = [await asyncio.wait_for(probe.snapshot(), PROBE_TIMEOUT_S)]
+        for _ in range(WINDOWS):
+            await asyncio.sleep(window)
+            snaps.append(await asyncio.wait_for(probe.snapshot(), PROBE_TIMEOUT_S))
+    except (TimeoutError, ConnectionError, RuntimeError) as exc:
+        return Step(n, error=f"no stats answer ({type(exc).__name__}: {exc})")
     finally:
-        for c in counters:
-            if c.transport is not None:
-                c.transport.abort()
-        await asyncio.sleep(0.3)
+        assert probe.transport is not None
+        probe.transport.close()
+    ws = [window_between(a, b, n) for a, b in itertools.pairwise(snaps)]
+    passed = sum(w.sustained(judged) for w in ws)
+    return Step(
+        n,
+        sustained=passed * 2 > len(ws),
+        passed=passed,
+        served=statistics.median(w.served for w in ws),
+        on_time=statistics.median(w.on_time for w in ws),
+        delivered=statistics.median(w.delivered for w in ws),
+        slowest=statistics.median(w.slowest for w in ws),
+        cpu=statistics.median(w.cpu for w in ws),
+        steal=statistics.median(w.steal for w in ws),
+        us_per_frame=sum(w.cpu_s for w in ws) / max(sum(w.sent for w in ws), 1) * 1e6,
+        windows=ws,
+    )
 
 
-def fanout(quick: bool) -> dict[str, Any]:
-    steps = (250, 500, 750, 1000, 1250, 1500) if not quick else (250, 500, 750, 1000)
-    window = 1.5 if quick else 2.5
+def search(start: int, stride: int, top: int, resolution: int) -> Generator[int, bool, tuple[int, int | None]]:
+    """Yields the N to try next and is sent whether it was sustained: up from `start` by `stride` to the first
+    failure (or `top`), then bisection between the last sustained and the first failed N until they are at most
+    `resolution` apart. Returns (largest sustained N, smallest failed N or None)."""
+    ok, bad = 0, None
+    n = start
+    while n <= top:
+        if (yield n):
+            ok, n = n, n + stride
+        else:
+            bad = n
+            break
+    while bad is not None and bad - ok > resolution:
+        mid = (ok + bad) // 2
+        if (yield mid):
+            ok = mid
+        else:
+            bad = mid
+    return ok, bad
+
+
+def fanout_search(name: str, server: Server, messages: list[str], quick: bool, judged: str) -> dict[str, Any]:
+    window = 0.6 if quick else 1.5
+    top = 1500 if quick else 2000
+    rows: list[Step] = []
+    pool = Pool(server.port, messages)
+    gen = search(STRIDE, STRIDE, top, RESOLUTION)
+    deadline = time.monotonic() + (30 if quick else 60)  # the search stops there, its bracket wider
+    with client_runner() as runner:
+        try:
+            n = next(gen)
+            while True:
+                if time.monotonic() > deadline:
+                    print(f"  fanout {name:8} stopped: over its time budget, so the bracket below is wider")
+                    gen.close()
+                    break
+                step = runner.run(fanout_step(server, pool, n, window, judged))
+                rows.append(step)
+                print_step(name, step)
+                n = gen.send(step.sustained)
+        except StopIteration as stop:
+            ok, bad = stop.value
+        else:
+            ok = max((s.n for s in rows if s.sustained), default=0)
+            bad = min((s.n for s in rows if not s.sustained and s.n > ok), default=None)
+        finally:
+            pool.close()
+            runner.run(asyncio.sleep(0.3))
+    return {"sustained": ok, "failed_at": bad, "steps": [step_doc(s) for s in rows]}
+
+
+def print_step(name: str, s: Step) -> None:
+    if s.error:
+        print(f"  fanout {name:9} n={s.n:5}  {s.error}: not sustained")
+        return
+    print(
+        f"  fanout {name:8} n={s.n:4}  on time {s.on_time:6.1%}  served {s.served:6.1%}  delivered {s.delivered:6.1%}"
+        f" (slowest {s.slowest:6.1%})  cpu {s.cpu:4.2f}  {s.us_per_frame:4.1f} us/frame  steal {s.steal:4.2f}"
+        f"  {s.passed}/{len(s.windows)} {'sustained' if s.sustained else 'NOT sustained'}"
+    )
+
+
+def step_doc(s: Step) -> dict[str, Any]:
+    doc = {k: v for k, v in s.__dict__.items() if k != "windows"}
+    doc["windows"] = [w.__dict__ for w in s.windows]
+    return doc
+
+
+def fanout(quick: bool, judged: str = "on_time") -> dict[str, Any]:
     hello = [
         json.dumps({"type": "hello", "fps": FPS, "encoding": "binary"}),
         json.dumps({"type": "subscribe", "avatars": ["bench"]}),
     ]
+    print(
+        f"  client on {client_loop_name()}; {WINDOWS} windows a step, sustained when most have "
+        f"{judged.replace('_', ' ')} >= {SUSTAINED:.0%} and server cpu <= {SATURATED} cores "
+        "(steal: cores the hypervisor took, machine-wide)"
+    )
     out: dict[str, Any] = {}
-    for name, ctx, messages in (
-        ("baseline", lambda: uvicorn("stream:baseline_factory", app_dir=str(ROOT / "bench")), []),
-        ("asymface", ours, hello),
-    ):
-        sustained = 0
-        rows = []
-        with ctx() as server:  # type: ignore[operator]
-            if name == "asymface":
-                put(server.port, "bench", {"left": {"keyword": "happy"}, "transition_s": 0})
-            for n in steps:
-                step = asyncio.run(fanout_step(server, n, window, messages, stats=name == "asymface"))
-                rows.append(step.__dict__)
-                print(
-                    f"  fanout {name:9} n={n:5}  delivered {step.delivered:6.1%}  served {step.served:6.1%}  "
-                    f"slowest {step.slowest:6.1%}  server cpu {step.cpu:5.0%}  {step.us_per_frame:5.1f} us/frame"
-                )
-                if step.served < SUSTAINED or step.cpu > SATURATED:
-                    break
-                sustained = n
-        out[name] = {"sustained": sustained, "steps": rows}
-    base = out["baseline"]["sustained"]
-    out["ratio"] = out["asymface"]["sustained"] / base if base else float("nan")
+    with uvicorn("stream:baseline_factory", app_dir=str(ROOT / "bench")) as server:
+        out["baseline"] = fanout_search("baseline", server, [], quick, judged)
+    with ours() as server:
+        wait_ready(server.port)
+        put(server.port, "bench", {"left": {"keyword": "happy"}, "transition_s": 0})
+        out["asymface"] = fanout_search("asymface", server, hello, quick, judged)
+    base, mine = out["baseline"], out["asymface"]
+    out["ratio"] = mine["sustained"] / base["sustained"] if base["sustained"] else float("nan")
+    # The bracket: each search knows its N only to within [sustained, failed_at).
+    lo = mine["sustained"] / base["failed_at"] if base["failed_at"] else float("nan")
+    hi = (mine["failed_at"] or mine["sustained"]) / base["sustained"] if base["sustained"] else float("nan")
+    out["ratio_bracket"] = [lo, hi]
+    cpu: dict[str, float] = {}
+    for n in CPU_AT:
+        a = next((s for s in mine["steps"] if s["n"] == n and not s["error"]), None)
+        b = next((s for s in base["steps"] if s["n"] == n and not s["error"]), None)
+        if a and b and b["us_per_frame"] > 0:
+            cpu[str(n)] = a["us_per_frame"] / b["us_per_frame"]
+    out["cpu_per_frame_ratio"] = cpu
     return out
+
+
+def print_fanout(f: dict[str, Any]) -> None:
+    def bracket(d: dict[str, Any]) -> str:
+        return f"{d['sustained']}" + (f" (fails at {d['failed_at']})" if d["failed_at"] else " (top of the search)")
+
+    lo, hi = f["ratio_bracket"]
+    print(
+        f"  => sustained clients at 60 Hz: baseline {bracket(f['baseline'])}, asymface {bracket(f['asymface'])}; "
+        f"ratio {f['ratio']:.2f} (bracket {lo:.2f}..{hi:.2f}; goal >= 0.8)"
+    )
+    cpu = "  ".join(f"n={n}: {r:.2f}x" for n, r in f["cpu_per_frame_ratio"].items()) or "no common N"
+    print(f"  => server CPU per frame sent, asymface / baseline at the same N: {cpu} (lower is better)")
 
 
 # --- HTTP ----------------------------------------------------------------------------------------------
@@ -363,20 +660,22 @@ def populate(redis_port: int, prefix: str, n: int, kind: str) -> list[str]:
     return ids
 
 
-async def watch_crowd(port: int, ids: list[str], window: float, changes_only: bool) -> tuple[int, int, int, float]:
-    """(frames, skipped ticks reported by the server, ticks elapsed, mean frame MB) over `window`."""
+async def watch_crowd(server: Server, ids: list[str], window: float, changes_only: bool) -> dict[str, Any]:
+    """Frames, skipped ticks (as the frames report them), ticks elapsed, mean frame MB and server CPU (cores,
+    all its threads) over `window`, which starts at the first frame after subscribing."""
     from websockets.asyncio.client import connect
 
-    async with connect(f"ws://{HOST}:{port}/v1/stream", max_size=None, compression=None, open_timeout=30) as ws:
+    uri = f"ws://{HOST}:{server.port}/v1/stream"
+    async with connect(uri, max_size=None, compression=None, open_timeout=30) as ws:
         await ws.send(json.dumps({"type": "hello", "fps": FPS, "encoding": "binary", "changes_only": changes_only}))
         await ws.send(json.dumps({"type": "subscribe", "avatars": ids}))
         while not isinstance(await asyncio.wait_for(ws.recv(), 30), bytes):  # ready, subscribed, ... first frame
             pass
         frames = skipped = size = 0
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < window:
+        t0, cpu0 = time.monotonic(), server.cpu_seconds()
+        while (left := t0 + window - time.monotonic()) > 0:
             try:
-                message = await asyncio.wait_for(ws.recv(), window)
+                message = await asyncio.wait_for(ws.recv(), left)
             except TimeoutError:
                 break
             if isinstance(message, bytes):
@@ -385,46 +684,52 @@ async def watch_crowd(port: int, ids: list[str], window: float, changes_only: bo
                 skipped += skip
                 size += len(message)
         elapsed = time.monotonic() - t0
-        return frames, skipped, round(elapsed * FPS), size / max(frames, 1) / 1e6
+        cpu = (server.cpu_seconds() - cpu0) / elapsed
+        return {
+            "frames": frames,
+            "skipped": skipped,
+            "ticks": round(elapsed * FPS),
+            "frame_mb": size / max(frames, 1) / 1e6,
+            "cpu": cpu,
+        }
 
 
-KINDS = (("moving", False), ("flows", False), ("rest", False), ("rest", True))
+KINDS = (("moving", (False,)), ("flows", (False,)), ("rest", (False, True)))  # kind, changes_only runs
 
 
 def crowd(quick: bool, n: int = 20_000) -> dict[str, Any]:
-    window = 2.0 if quick else 4.0
+    window = 1.5 if quick else 4.0
     out: dict[str, Any] = {}
-    for kind, changes_only in KINDS:
+    for kind, variants in KINDS:
         with redis_server() as redis_port:
             prefix = f"bench-{uuid.uuid4().hex[:6]}"
-            ids = populate(redis_port, prefix, n, kind)
+            ids = populate(redis_port, prefix, n, kind)  # once per kind: the slow part of this scenario
             env = {"ASYMFACE_REDIS_URL": f"redis://{HOST}:{redis_port}/0", "ASYMFACE_REDIS_PREFIX": prefix}
-            with ours(env) as server:
-                wait_ready(server.port)
-                cpu0 = server.cpu_seconds()
-                frames, skipped, ticks, mb = asyncio.run(watch_crowd(server.port, ids, window, changes_only))
-                cpu = (server.cpu_seconds() - cpu0) / window
-        label = f"{kind}{' changes_only' if changes_only else ''}"
-        missed = skipped / max(ticks, 1)
-        out[label] = {
-            "frames": frames,
-            "ticks": ticks,
-            "skipped": skipped,
-            "missed": missed,
-            "frame_mb": mb,
-            "cpu": cpu,
-        }
-        print(
-            f"  crowd {n} {label:19} frames {frames:4}/{ticks:4} ticks  skipped {skipped:4} ({missed:5.1%})  "
-            f"{mb:5.2f} MB/frame  server cpu {cpu:4.0%}"
-        )
+            for changes_only in variants:
+                with ours(env) as server, client_runner() as runner:
+                    wait_ready(server.port)
+                    doc = runner.run(watch_crowd(server, ids, window, changes_only))
+                crowd_row(out, n, f"{kind}{' changes_only' if changes_only else ''}", doc)
     return out
+
+
+def crowd_row(out: dict[str, Any], n: int, label: str, doc: dict[str, Any]) -> None:
+    # Of the ticks the frames account for (each frame: its own tick + the ticks dropped before it): a first
+    # frame's skips may predate the window, so skipped / ticks elapsed could pass 100%; this share cannot.
+    doc["missed"] = doc["skipped"] / max(doc["frames"] + doc["skipped"], 1)
+    out[label] = doc
+    cores = f"{doc['cpu']:4.2f} cores" + (" (over one core: threads)" if doc["cpu"] > 1.0 else "")
+    print(
+        f"  crowd {n} {label:19} frames {doc['frames']:4}/{doc['ticks']:4} ticks  skipped {doc['skipped']:4} "
+        f"({doc['missed']:5.1%}, goal < 1%)  {doc['frame_mb']:5.2f} MB/frame  server cpu {cores}"
+    )
 
 
 # --- latency: PUT -> first frame showing it -------------------------------------------------------------
 
 
-async def latency_run(put_port: int, watch_port: int, count: int) -> list[float]:
+async def latency_run(put_port: int, watch_port: int, count: int, budget_s: float) -> list[float]:
+    """Up to `count` samples, fewer when `budget_s` runs out first; the PUTs spread evenly over the tick phase."""
     import httpx
     from websockets.asyncio.client import connect
 
@@ -435,7 +740,10 @@ async def latency_run(put_port: int, watch_port: int, count: int) -> list[float]
     ):
         await ws.send(json.dumps({"type": "hello", "fps": FPS, "encoding": "binary", "changes_only": True}))
         await ws.send(json.dumps({"type": "subscribe", "avatars": ["lat"]}))
+        deadline = time.monotonic() + budget_s
         for i in range(count):
+            if time.monotonic() > deadline:
+                break
             word = ("happy", "sad")[i % 2]
             sent = time.perf_counter()
             r = await http.put("/v1/avatars/lat", json={"left": {"keyword": word}, "transition_s": 0})
@@ -447,27 +755,29 @@ async def latency_run(put_port: int, watch_port: int, count: int) -> list[float]
                     if (lip > 0) == (word == "happy") and abs(lip) > 1e-3:
                         samples.append(time.perf_counter() - sent)
                         break
-            await asyncio.sleep(0.03 + (i % 5) * 0.007)  # spread the PUTs over the tick phase
+            # The next PUT lands 0.25..1.25 ticks after this frame, its phase in the tick following the golden-ratio
+            # sequence, so the samples cover the whole tick evenly (a PUT just after a tick waits the longest).
+            await asyncio.sleep((0.25 + (i * 0.6180339887) % 1) / FPS)
     return samples
 
 
 def latency(quick: bool) -> dict[str, Any]:
-    count = 60 if quick else 200
+    count, budget = (250, 10.0) if quick else (600, 30.0)
     out: dict[str, Any] = {}
-    with ours() as server:
+    with ours() as server, client_runner() as runner:
         wait_ready(server.port)
-        out["one instance"] = asyncio.run(latency_run(server.port, server.port, count))
+        out["one instance"] = runner.run(latency_run(server.port, server.port, count, budget))
     with redis_server() as redis_port:
         env = {"ASYMFACE_REDIS_URL": f"redis://{HOST}:{redis_port}/0", "ASYMFACE_REDIS_PREFIX": "lat"}
-        with ours(env) as a, ours(env) as b:
+        with ours(env) as a, ours(env) as b, client_runner() as runner:
             wait_ready(a.port)
             wait_ready(b.port)
-            out["two instances via Redis"] = asyncio.run(latency_run(a.port, b.port, count))
+            out["two instances via Redis"] = runner.run(latency_run(a.port, b.port, count, budget))
     goal = 1 / FPS + 0.005
     report = {}
     for name, samples in out.items():
         ms = sorted(s * 1000 for s in samples)
-        p50, p99 = statistics.median(ms), ms[min(len(ms) - 1, round(0.99 * (len(ms) - 1)))]
+        p50, p99 = statistics.median(ms), ms[math.ceil(0.99 * len(ms)) - 1]  # nearest rank: the 3rd slowest at n=250
         report[name] = {"p50_ms": p50, "p99_ms": p99, "n": len(ms), "goal_ms": goal * 1000}
         print(
             f"  latency {name:24} p50 {p50:5.1f} ms  p99 {p99:5.1f} ms  (goal p99 <= {goal * 1000:.1f} ms, n={len(ms)})"
@@ -479,25 +789,29 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--only", default="fanout,crowd,latency", help="comma-separated: fanout, crowd, latency")
     p.add_argument("--quick", action="store_true", help="shorter windows, fewer steps")
+    p.add_argument(
+        "--judge",
+        choices=("on_time", "served", "delivered"),
+        default="on_time",
+        help="the fanout share judged against SUSTAINED (default on_time; the docstring says why)",
+    )
     p.add_argument("--avatars", type=int, default=20_000, help="crowd size (the stretch goal is 100000)")
     p.add_argument("--json", help="also write the figures to this file")
     args = p.parse_args(argv)
     results: dict[str, Any] = {}
     for name in args.only.split(","):
         print(f"{name}:")
+        started = time.monotonic()
         if name == "fanout":
-            results[name] = fanout(args.quick)
-            f = results[name]
-            print(
-                f"  => sustained clients at 60 Hz: baseline {f['baseline']['sustained']}, asymface "
-                f"{f['asymface']['sustained']}, ratio {f['ratio']:.2f} (goal >= 0.8)"
-            )
+            results[name] = fanout(args.quick, args.judge)
+            print_fanout(results[name])
         elif name == "crowd":
             results[name] = crowd(args.quick, args.avatars)
         elif name == "latency":
             results[name] = latency(args.quick)
         else:
             p.error(f"unknown scenario {name!r}")
+        print(f"  ({name} took {time.monotonic() - started:.0f} s)")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, default=str) + "\n")
     return 0
