@@ -133,6 +133,115 @@ def baseline_factory() -> Any:
     return app
 
 
+def latency_baseline_factory() -> Any:
+    """`uvicorn --factory stream:latency_baseline_factory --app-dir bench`: the floor of PUT -> frame.
+
+    A bare FastAPI app that does the least a push service can: PUT /v1/avatars/{id} with a keyword stores its
+    sign (happy +, anything else -) and wakes every stream connection, which sends one 124-byte frame whose left
+    FPA7 has that sign at once. No model, no grid, no hub: what is left is uvicorn, FastAPI and this machine.
+    """
+    app = FastAPI()
+    wakers: set[asyncio.Event] = set()
+    lip = [0.0]
+
+    @app.put("/v1/avatars/{avatar_id}")
+    async def put_avatar(avatar_id: str, body: dict[str, Any]) -> dict[str, Any]:
+        lip[0] = 0.5 if body.get("left", {}).get("keyword") == "happy" else -0.5
+        for event in wakers:
+            event.set()
+        return {"id": avatar_id, "t": time.time()}
+
+    @app.get("/readyz")
+    async def readyz() -> dict[str, Any]:
+        return {"status": "ready"}
+
+    @app.websocket("/v1/stream")
+    async def stream(websocket: WebSocket) -> None:
+        await websocket.accept()
+        event = asyncio.Event()
+        wakers.add(event)
+
+        async def drain() -> None:  # the hello and subscribe: read and ignored
+            while (await websocket.receive())["type"] != "websocket.disconnect":
+                pass
+
+        reader = asyncio.ensure_future(drain())
+        try:
+            with contextlib.suppress(WebSocketDisconnect, OSError, RuntimeError):
+                while not reader.done():
+                    await event.wait()
+                    event.clear()
+                    record = [0.0] * 24
+                    record[6] = lip[0]
+                    header = struct.pack("<2sBBIdIHH", b"AF", 1, 0, 0, time.time(), 1, 24, 0)
+                    await websocket.send_bytes(header + struct.pack("<I24f", 0, *record))
+        finally:
+            wakers.discard(event)
+            reader.cancel()
+
+    return app
+
+
+# --- the machine's floor: a bare 60 Hz loop beside the scenario ----------------------------------------
+
+FLOOR_SCRIPT = """
+import asyncio, sys, time
+try:
+    import uvloop
+except ImportError:
+    uvloop = None
+async def main(window, fps):
+    loop = asyncio.get_running_loop()
+    start = time.monotonic()
+    k = missed = 0
+    late = []
+    while time.monotonic() - start < window:
+        k += 1
+        delay = start + k / fps - time.monotonic()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        lag = time.monotonic() - (start + k / fps)
+        late.append(lag)
+        if lag >= 1 / fps:
+            skip = int(lag * fps)
+            missed += skip
+            k += skip
+    late.sort()
+    print(k, missed, late[int(0.99 * (len(late) - 1))], late[-1])
+(uvloop.run if uvloop else asyncio.run)(main(float(sys.argv[1]), float(sys.argv[2])))
+"""
+
+
+@contextlib.contextmanager
+def floor_probe(window: float) -> Iterator[dict[str, float]]:
+    """A process ticking at FPS with no work, beside the scenario: the share of its ticks missed (a wake-up a tick
+    or more late, as asymface counts them) and its wake-up lateness p99 and max. The VM's own stalls (this
+    machine's 1 ms sleeps oversleep by 40-160 ms a few times a minute) hit every process; this is their share."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", FLOOR_SCRIPT, str(window), str(FPS)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL
+    )
+    out: dict[str, float] = {}
+    try:
+        yield out
+    finally:
+        try:
+            stdout, _ = proc.communicate(timeout=window + 30)
+            ticks, missed, p99, worst = stdout.split()
+            out.update(missed=int(missed) / max(int(ticks), 1), p99_ms=float(p99) * 1e3, max_ms=float(worst) * 1e3)
+        except (subprocess.TimeoutExpired, ValueError):
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+def floor_text(floor: dict[str, float]) -> str:
+    if not floor:
+        return "floor: no answer"
+    return (
+        f"floor: a bare {FPS} Hz loop beside it missed {floor['missed']:5.1%}, "
+        f"late p99 {floor['p99_ms']:4.1f} ms, max {floor['max_ms']:5.1f} ms"
+    )
+
+
 # --- processes -----------------------------------------------------------------------------------------
 
 
@@ -225,8 +334,14 @@ def _masked(text: str) -> bytes:
     payload = text.encode()
     mask = os.urandom(4)
     n = len(payload)
-    head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack("!H", n))
-    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+    if n < 126:
+        head = bytes([0x81, 0x80 | n])
+    elif n < 1 << 16:
+        head = bytes([0x81, 0x80 | 126]) + struct.pack("!H", n)
+    else:
+        head = bytes([0x81, 0x80 | 127]) + struct.pack("!Q", n)
+    whole = (mask * (n // 4 + 1))[:n]
+    return head + mask + (int.from_bytes(payload, "little") ^ int.from_bytes(whole, "little")).to_bytes(n, "little")
 
 
 class Counter(asyncio.Protocol):
@@ -660,38 +775,94 @@ def populate(redis_port: int, prefix: str, n: int, kind: str) -> list[str]:
     return ids
 
 
+class FrameHeads(Counter):
+    """A Counter that also walks the WebSocket framing (server frames are unmasked) and reads the first 24 bytes
+    of every binary message, the stream header, passing over the records without copying them: a 2 MB frame
+    costs the client a few slices instead of a reassembled message, so the client does not become the limit."""
+
+    def __init__(self, messages: list[str], opened: asyncio.Future[None]) -> None:
+        super().__init__(messages, opened)
+        self.head = bytearray()  # the frame head being read
+        self.remaining = 0  # payload bytes of the current frame still to come
+        self.want = 0  # stream-header bytes still wanted from the current binary frame
+        self.stream_header = bytearray()
+        self.frames = self.skipped = self.size = 0
+        self.first = asyncio.get_running_loop().create_future()  # set by the first binary frame
+
+    def data_received(self, data: bytes) -> None:
+        if self.opened.done():
+            self.received += len(data)
+            self.feed(data)
+            return
+        super().data_received(data)
+        if self.opened.done() and not self.opened.exception():
+            self.feed(self.buffer[self.buffer.index(b"\r\n\r\n") + 4 :])  # what came after the handshake
+
+    def feed(self, data: bytes) -> None:
+        i, n = 0, len(data)
+        while i < n:
+            if self.remaining:
+                take = min(self.remaining, n - i)
+                if self.want:
+                    w = min(self.want, take)
+                    self.stream_header += data[i : i + w]
+                    self.want -= w
+                    if not self.want:
+                        self.header(bytes(self.stream_header))
+                        self.stream_header.clear()
+                self.remaining -= take
+                i += take
+                continue
+            self.head.append(data[i])  # a frame head is 2 to 10 bytes: byte by byte is cheap enough
+            i += 1
+            if len(self.head) < 2:
+                continue
+            code = self.head[1] & 0x7F
+            size_at = 2 if code < 126 else 4 if code == 126 else 10
+            if len(self.head) < size_at:
+                continue
+            length = code if code < 126 else int.from_bytes(self.head[2:size_at], "big")
+            binary = self.head[0] & 0x0F == 0x2
+            self.head.clear()
+            self.remaining = length
+            self.want = min(24, length) if binary else 0
+            self.size += length if binary else 0
+
+    def header(self, head: bytes) -> None:
+        if len(head) == 24:
+            self.frames += 1
+            self.skipped += struct.unpack_from("<H", head, 22)[0]
+            if not self.first.done():
+                self.first.set_result(None)
+
+
 async def watch_crowd(server: Server, ids: list[str], window: float, changes_only: bool) -> dict[str, Any]:
     """Frames, skipped ticks (as the frames report them), ticks elapsed, mean frame MB and server CPU (cores,
     all its threads) over `window`, which starts at the first frame after subscribing."""
-    from websockets.asyncio.client import connect
-
-    uri = f"ws://{HOST}:{server.port}/v1/stream"
-    async with connect(uri, max_size=None, compression=None, open_timeout=30) as ws:
-        await ws.send(json.dumps({"type": "hello", "fps": FPS, "encoding": "binary", "changes_only": changes_only}))
-        await ws.send(json.dumps({"type": "subscribe", "avatars": ids}))
-        while not isinstance(await asyncio.wait_for(ws.recv(), 30), bytes):  # ready, subscribed, ... first frame
-            pass
-        frames = skipped = size = 0
+    loop = asyncio.get_running_loop()
+    opened: asyncio.Future[None] = loop.create_future()
+    hello = {"type": "hello", "fps": FPS, "encoding": "binary", "changes_only": changes_only}
+    messages = [json.dumps(hello), json.dumps({"type": "subscribe", "avatars": ids})]
+    _, reader = await loop.create_connection(lambda: FrameHeads(messages, opened), HOST, server.port)
+    try:
+        await asyncio.wait_for(opened, 30)
+        await asyncio.wait_for(reader.first, 60)
+        frames0, skipped0, size0 = reader.frames, reader.skipped, reader.size
         t0, cpu0 = time.monotonic(), server.cpu_seconds()
-        while (left := t0 + window - time.monotonic()) > 0:
-            try:
-                message = await asyncio.wait_for(ws.recv(), left)
-            except TimeoutError:
-                break
-            if isinstance(message, bytes):
-                (skip,) = struct.unpack_from("<H", message, 22)
-                frames += 1
-                skipped += skip
-                size += len(message)
+        await asyncio.sleep(window)
         elapsed = time.monotonic() - t0
         cpu = (server.cpu_seconds() - cpu0) / elapsed
-        return {
-            "frames": frames,
-            "skipped": skipped,
-            "ticks": round(elapsed * FPS),
-            "frame_mb": size / max(frames, 1) / 1e6,
-            "cpu": cpu,
-        }
+        frames, skipped = reader.frames - frames0, reader.skipped - skipped0
+        size = reader.size - size0
+    finally:
+        reader.abort()
+    return {
+        "frames": frames,
+        "skipped": skipped,
+        "ticks": round(elapsed * FPS),
+        "frame_mb": size / max(frames, 1) / 1e6,
+        "cpu": cpu,
+    }
 
 
 KINDS = (("moving", (False,)), ("flows", (False,)), ("rest", (False, True)))  # kind, changes_only runs
@@ -708,7 +879,9 @@ def crowd(quick: bool, n: int = 20_000) -> dict[str, Any]:
             for changes_only in variants:
                 with ours(env) as server, client_runner() as runner:
                     wait_ready(server.port)
-                    doc = runner.run(watch_crowd(server, ids, window, changes_only))
+                    with floor_probe(window + 1.0) as floor:
+                        doc = runner.run(watch_crowd(server, ids, window, changes_only))
+                doc["floor"] = floor
                 crowd_row(out, n, f"{kind}{' changes_only' if changes_only else ''}", doc)
     return out
 
@@ -723,6 +896,7 @@ def crowd_row(out: dict[str, Any], n: int, label: str, doc: dict[str, Any]) -> N
         f"  crowd {n} {label:19} frames {doc['frames']:4}/{doc['ticks']:4} ticks  skipped {doc['skipped']:4} "
         f"({doc['missed']:5.1%}, goal < 1%)  {doc['frame_mb']:5.2f} MB/frame  server cpu {cores}"
     )
+    print(f"    {floor_text(doc['floor'])}")
 
 
 # --- latency: PUT -> first frame showing it -------------------------------------------------------------
@@ -764,7 +938,12 @@ async def latency_run(put_port: int, watch_port: int, count: int, budget_s: floa
 def latency(quick: bool) -> dict[str, Any]:
     count, budget = (250, 10.0) if quick else (600, 30.0)
     out: dict[str, Any] = {}
-    with ours() as server, client_runner() as runner:
+    floors: dict[str, dict[str, float]] = {}
+    bare = uvicorn("stream:latency_baseline_factory", app_dir=str(ROOT / "bench"))
+    with bare as server, client_runner() as runner, floor_probe(budget) as floors["baseline (bare push)"]:
+        wait_ready(server.port)
+        out["baseline (bare push)"] = runner.run(latency_run(server.port, server.port, count, budget))
+    with ours() as server, client_runner() as runner, floor_probe(budget) as floors["one instance"]:
         wait_ready(server.port)
         out["one instance"] = runner.run(latency_run(server.port, server.port, count, budget))
     with redis_server() as redis_port:
@@ -772,16 +951,23 @@ def latency(quick: bool) -> dict[str, Any]:
         with ours(env) as a, ours(env) as b, client_runner() as runner:
             wait_ready(a.port)
             wait_ready(b.port)
-            out["two instances via Redis"] = runner.run(latency_run(a.port, b.port, count, budget))
+            with floor_probe(budget) as floors["two instances via Redis"]:
+                out["two instances via Redis"] = runner.run(latency_run(a.port, b.port, count, budget))
     goal = 1 / FPS + 0.005
     report = {}
     for name, samples in out.items():
         ms = sorted(s * 1000 for s in samples)
         p50, p99 = statistics.median(ms), ms[math.ceil(0.99 * len(ms)) - 1]  # nearest rank: the 3rd slowest at n=250
-        report[name] = {"p50_ms": p50, "p99_ms": p99, "n": len(ms), "goal_ms": goal * 1000}
+        report[name] = {"p50_ms": p50, "p99_ms": p99, "n": len(ms), "goal_ms": goal * 1000, "floor": floors[name]}
         print(
             f"  latency {name:24} p50 {p50:5.1f} ms  p99 {p99:5.1f} ms  (goal p99 <= {goal * 1000:.1f} ms, n={len(ms)})"
         )
+        print(f"    {floor_text(floors[name])}")
+    base = report["baseline (bare push)"]
+    for name in ("one instance", "two instances via Redis"):
+        r = report[name]
+        r["p50_ratio"], r["p99_ratio"] = r["p50_ms"] / base["p50_ms"], r["p99_ms"] / base["p99_ms"]
+        print(f"  => {name}: p50 {r['p50_ratio']:.2f}x, p99 {r['p99_ratio']:.2f}x the bare push baseline's")
     return report
 
 
