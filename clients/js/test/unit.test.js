@@ -275,6 +275,14 @@ test("a stream says hello with the key, subscribes, and maps binary records to i
   stream.close();
 });
 
+test("a stream says push: false in its hello only when asked to keep frames on the grid", () => {
+  FakeSocket.made = [];
+  const stream = new AsymfaceClient({ baseUrl: "http://faces.test" }).stream({ avatars: ["ada"], push: false, WebSocket: /** @type {any} */ (FakeSocket) });
+  FakeSocket.made[0].open();
+  assert.deepEqual(FakeSocket.made[0].sent[0], { type: "hello", fps: 60, encoding: "binary", push: false });
+  stream.close();
+});
+
 test("after a restart the stream reconnects, says hello and subscribes again", async () => {
   FakeSocket.made = [];
   const stream = new AsymfaceClient({ baseUrl: "http://faces.test" }).stream({ avatars: ["ada"], backoffMs: 1, WebSocket: /** @type {any} */ (FakeSocket) });

@@ -208,6 +208,8 @@ export const DEFAULT_BASE_URL = "http://127.0.0.1:8000";
  * @property {number} [fps] 1..120 (60)
  * @property {"binary" | "json"} [encoding] ("binary")
  * @property {boolean} [changesOnly] frames list only the avatars that moved (false)
+ * @property {boolean} [push] a write to a subscribed avatar arrives at once, in a frame between two
+ *   ticks (true); false keeps frames on the tick grid
  * @property {(frame: StreamFrame) => void} [onFrame]
  * @property {(error: AsymfaceError) => void} [onError] the service's `error` messages (the stream goes
  *   on), and why the stream ended when it ends on an error
@@ -1025,8 +1027,9 @@ export class AsymfaceStream {
     const socket = this.#socket;
     if (!socket || socket.readyState !== 1) return; // the next connection sends it all on open
     if (!this.#helloSent) {
-      const { fps, encoding, changesOnly, key } = this.#options;
-      socket.send(JSON.stringify({ type: "hello", fps, encoding, changes_only: changesOnly || undefined, key }));
+      const { fps, encoding, changesOnly, push, key } = this.#options;
+      const hello = { type: "hello", fps, encoding, changes_only: changesOnly || undefined, push: push === false ? false : undefined, key };
+      socket.send(JSON.stringify(hello));
       this.#helloSent = true;
     }
     const drop = [...this.#requested].filter((id) => !this.#wanted.has(id));

@@ -27,6 +27,10 @@ def test_the_hello_has_no_key_or_changes_only_unless_asked() -> None:
     assert _sent(StreamSession()) == [{"type": "hello", "fps": 60, "encoding": "binary"}]
 
 
+def test_push_false_is_said_in_the_hello_and_push_true_is_the_default_left_unsaid() -> None:
+    assert _sent(StreamSession(push=False))[0] == {"type": "hello", "fps": 60, "encoding": "binary", "push": False}
+
+
 def test_after_a_lost_connection_the_whole_subscription_is_sent_again() -> None:
     session = StreamSession(["ada"])
     session.outgoing()

@@ -392,6 +392,7 @@ class Client:
         fps: int = 60,
         encoding: Encoding = "binary",
         changes_only: bool = False,
+        push: bool = True,
         reconnect: bool = True,
         arrays: bool = True,
         retry: Retry = STREAM_RETRY,
@@ -399,13 +400,21 @@ class Client:
         """WebSocket /v1/stream: an iterator of `Frame`s of `avatars` at `fps` (1..120), connected lazily.
 
         `encoding` "binary" (float32, 100 bytes an avatar) or "json" (float64); with `changes_only` a
-        frame holds only the avatars that moved. Faces are (2, 12) numpy arrays with numpy and
-        `arrays`, else pairs of tuples. With `reconnect` a dropped connection or a restarted service is
-        reconnected with `retry`'s backoff and subscribed again. Needs websockets (the `stream` extra).
+        frame holds only the avatars that moved. With `push` (the default) a write to a subscribed avatar
+        arrives at once, in a frame between two ticks; False keeps frames on the tick grid. Faces are
+        (2, 12) numpy arrays with numpy and `arrays`, else pairs of tuples. With `reconnect` a dropped
+        connection or a restarted service is reconnected with `retry`'s backoff and subscribed again.
+        Needs websockets (the `stream` extra).
         Use `with client.stream([...]) as frames: for frame in frames: ...`; `close()` stops it.
         """
         session = StreamSession(
-            avatars, fps=fps, encoding=encoding, changes_only=changes_only, key=self._api_key, arrays=arrays
+            avatars,
+            fps=fps,
+            encoding=encoding,
+            changes_only=changes_only,
+            push=push,
+            key=self._api_key,
+            arrays=arrays,
         )
         return Stream(
             _stream_url(self._base_url),
@@ -692,6 +701,7 @@ class AsyncClient:
         fps: int = 60,
         encoding: Encoding = "binary",
         changes_only: bool = False,
+        push: bool = True,
         reconnect: bool = True,
         arrays: bool = True,
         retry: Retry = STREAM_RETRY,
@@ -699,14 +709,22 @@ class AsyncClient:
         """WebSocket /v1/stream: an async iterator of `Frame`s of `avatars` at `fps` (1..120), connected lazily.
 
         `encoding` "binary" (float32, 100 bytes an avatar) or "json" (float64); with `changes_only` a
-        frame holds only the avatars that moved. Faces are (2, 12) numpy arrays with numpy and
-        `arrays`, else pairs of tuples. With `reconnect` a dropped connection or a restarted service is
-        reconnected with `retry`'s backoff and subscribed again. Needs websockets (the `stream` extra).
+        frame holds only the avatars that moved. With `push` (the default) a write to a subscribed avatar
+        arrives at once, in a frame between two ticks; False keeps frames on the tick grid. Faces are
+        (2, 12) numpy arrays with numpy and `arrays`, else pairs of tuples. With `reconnect` a dropped
+        connection or a restarted service is reconnected with `retry`'s backoff and subscribed again.
+        Needs websockets (the `stream` extra).
         Use `async with client.stream([...]) as frames: async for frame in frames: ...`; `aclose()`
         stops it. asyncio only (websockets' asyncio client).
         """
         session = StreamSession(
-            avatars, fps=fps, encoding=encoding, changes_only=changes_only, key=self._api_key, arrays=arrays
+            avatars,
+            fps=fps,
+            encoding=encoding,
+            changes_only=changes_only,
+            push=push,
+            key=self._api_key,
+            arrays=arrays,
         )
         return AsyncStream(
             _stream_url(self._base_url),

@@ -59,6 +59,7 @@ class StreamSession:
         changes_only: bool = False,
         key: str | None = None,
         arrays: bool = True,
+        push: bool = True,
     ) -> None:
         if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FPS:
             raise ValueError(f"fps must be an integer within [1, {MAX_FPS}], got {fps!r}")
@@ -67,6 +68,7 @@ class StreamSession:
         self.fps = fps
         self.encoding: Encoding = encoding
         self.changes_only = changes_only
+        self.push = push
         self.arrays = arrays
         self._key = key
         self._wanted: dict[str, None] = dict.fromkeys(check_ids(avatars))
@@ -84,6 +86,8 @@ class StreamSession:
         doc: dict[str, Any] = {"type": "hello", "fps": self.fps, "encoding": self.encoding}
         if self.changes_only:
             doc["changes_only"] = True
+        if not self.push:
+            doc["push"] = False  # the service pushes a frame for a write at once unless told not to
         if self._key is not None:
             doc["key"] = self._key  # the first message, as the protocol asks (browsers cannot send headers)
         return json.dumps(doc, separators=(",", ":"))
