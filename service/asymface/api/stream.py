@@ -32,9 +32,12 @@ log = logging.getLogger("asymface.stream")
 
 
 class Streams:
-    """The open stream sessions: their count (for the connection limit) and totals (for /readyz)."""
+    """The open stream sessions: their count (for the connection limit) and totals (for /readyz), and the
+    process's one clock offset and ticker, so that sessions at one fps wake on one timer a tick."""
 
     def __init__(self) -> None:
+        self.offset = time.time() - time.monotonic()  # wall-clock timeline, monotonic ticks
+        self.ticker = Ticker()
         self.open: set[StreamSession] = set()
         self._frames = 0
         self._skipped = 0
@@ -78,13 +81,43 @@ class _Alarm:
             future.set_result(None)
 
 
-async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> None:
+class Ticker:
+    """Wakes every sending loop waiting for the same tick with one loop timer.
+
+    Sessions tick on one grid (k / fps, stream.session), so at 60 Hz every 60 Hz session waits for the same
+    deadline: one call_later per deadline instead of one per session saves a timer's set-up and cancel per
+    frame and lets the loop wake once a tick rather than once per session. An alarm rung early (a message
+    came) stays in its group; the tick then rings a future that is already done, or wakes a loop that
+    finds nothing due and waits again.
+    """
+
+    def __init__(self) -> None:
+        self._groups: dict[float, tuple[asyncio.AbstractEventLoop, list[_Alarm]]] = {}
+
+    def wake(self, deadline: float, delay: float, alarm: _Alarm) -> None:
+        loop = asyncio.get_running_loop()
+        group = self._groups.get(deadline)
+        if group is None or group[0] is not loop:  # (a closed loop's group never fires: start afresh)
+            group = self._groups[deadline] = (loop, [])
+            loop.call_later(delay, self._fire, deadline)
+        group[1].append(alarm)
+
+    def _fire(self, deadline: float) -> None:
+        _, alarms = self._groups.pop(deadline, (None, ()))
+        for alarm in alarms:
+            alarm.ring()
+
+
+async def drive(websocket: WebSocket, session: StreamSession, offset: float, ticker: Ticker | None = None) -> None:
     """Run `session` over an accepted `websocket` until either side closes. Times: time.monotonic() + offset.
 
     The clock is time.monotonic(), not loop.time(): uvloop's loop time is cached per loop iteration at
     millisecond resolution, which put a frame's t up to a few ms before a write the hub had already
     stamped with time.time(), so a frame pushed for that write could still show the face before it.
     Timers are relative (call_later), so their loop-time granularity only shifts a wake-up, never t.
+
+    While the session streams, its tick deadlines go through `ticker` (one timer for every session waiting for
+    the same tick); other deadlines (an idle timeout) get a timer of their own, cancelled when woken early.
 
     Two tasks: one advances the session and sends, sleeping until its next deadline on a future that the
     receiving task resolves early when a message arrives (cheaper per tick than asyncio.wait); this
@@ -117,6 +150,7 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> 
         # Bound once: this loop runs once per client per tick.
         send, advance, next_deadline = websocket.send, session.advance, session.next_deadline
         create_future, call_later, ring = loop.create_future, loop.call_later, alarm.ring
+        wake = ticker.wake if ticker is not None else None
         while True:
             for message in advance(clock() + offset):
                 if message.__class__ is bytes:
@@ -131,13 +165,15 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float) -> 
                     raise receiver.exception()  # type: ignore[misc]
                 return
             deadline = next_deadline()
-            if deadline is None:
-                timer = None
-            else:
+            timer = None
+            if deadline is not None:
                 delay = deadline - (clock() + offset)
                 if delay <= 0:
                     continue
-                timer = call_later(delay, ring)
+                if wake is not None and session.streaming:
+                    wake(deadline, delay, alarm)
+                else:
+                    timer = call_later(delay, ring)
             alarm.future = future = create_future()
             try:
                 await future
@@ -187,11 +223,11 @@ def router(
             elif not keys.allows(header_key, "read"):
                 await websocket.close(CLOSE_POLICY, "unauthorized: the API key is not valid")
                 return
-        offset = time.time() - time.monotonic()  # wall-clock timeline, monotonic ticks
+        offset = streams.offset
         session = StreamSession(hub.crowd, resolve, time.monotonic() + offset, limits, authorize, table)
         streams.open.add(session)
         try:
-            await drive(websocket, session, offset)
+            await drive(websocket, session, offset, streams.ticker)
         except (WebSocketDisconnect, OSError):
             pass
         except Exception:

@@ -4,10 +4,12 @@ Pure: never reads a clock, never sleeps, never touches a socket (the websockets 
 The driver in api/stream.py moves bytes and passes the time; tests pass a fake one.
 
 Readings made here:
-- Ticks follow a fixed grid, t0 + k / fps from the last hello (or the session's start), so they never
-  drift. A frame shows the faces at its tick's time. When advance() is called late, the ticks passed
-  over are dropped, counted in the next frame's `skipped` and in `skipped` overall: at most one frame
-  per call, so nothing queues whatever the client does, and a slow reader gets the latest faces.
+- Ticks follow a fixed grid, k / fps in wall-clock seconds (t0 = 0: the Unix epoch), so they never drift,
+  and every session at one fps ticks at the same instants, in every instance: the driver wakes them with
+  one timer per tick, and two instances' frames for one tick carry the same t. A frame shows the faces
+  at its tick's time. When advance() is called late, the ticks passed over are dropped, counted in the
+  next frame's `skipped` and in `skipped` overall: at most one frame per call, so nothing queues whatever
+  the client does, and a slow reader gets the latest faces.
 - A (re)subscription or hello makes the next advance() send a full frame at once (at t = now), then the
   grid goes on. With changes_only a frame lists only the avatars whose float32 face differs from the
   one last sent, and a tick with no change sends nothing (seq counts frames sent, not ticks).
@@ -148,8 +150,8 @@ class StreamSession:
         self._self = View(self._own, [SELF])
         self._subscribed: set[str] = set()
         self._outbox: list[str] = []
-        self._t0 = now
-        self._next = 1  # index of the next tick on the grid
+        self._t0 = 0.0  # the grid's origin: ticks are at t0 + k / fps (see the module's readings)
+        self._next = math.floor(now * self.fps) + 1  # index k of the next tick on the grid
         self._due = False  # send a full frame at the next advance
         self._push = False  # send a frame at the next advance: a subscribed avatar changed (see touched)
         self._pushed = 0  # the tick before which the last push was sent (one push per tick interval)
@@ -225,7 +227,7 @@ class StreamSession:
             self.fps, self.encoding, self.changes_only = command.fps, command.encoding, command.changes_only
             self.push = command.push
             self.outputs, self.regions, self.speaking = plan, command.regions, command.speaking
-            self._t0, self._next = now, 1
+            self._next = math.floor(now * self.fps) + 1
             self._restart()
             self._outbox.append(
                 server_message(
