@@ -128,8 +128,15 @@ def blend(vad: np.ndarray, inter_face: np.ndarray | float) -> np.ndarray:
     """
     if _is_zero(inter_face):
         return np.array(vad, dtype=np.float64)
-    spread = vad - vad.mean(axis=-2, keepdims=True)
+    # In place on one new array (the layout of `vad`): m is np.mean's (L + R) / 2, amount * spread commutes.
+    mean = np.add(vad[..., 0:1, :], vad[..., 1:2, :])
+    mean /= 2.0
     amount = np.expand_dims(inter_face, (-1, -2)) if np.ndim(inter_face) else inter_face
+    spread: np.ndarray = np.subtract(vad, mean)
+    if np.broadcast_shapes(spread.shape, np.shape(amount)) == spread.shape:
+        spread *= amount
+        np.subtract(vad, spread, out=spread)
+        return spread
     out: np.ndarray = vad - amount * spread
     return out
 
@@ -171,12 +178,35 @@ def _factor(valence: np.ndarray, bias: np.ndarray | float, c: np.ndarray | float
     # Scalars broadcast as they are: np.ndim and np.expand_dims cost ~1 us each on a scalar.
     b = bias if isinstance(bias, float | int) else np.asarray(bias)[..., None, None]
     c = c if isinstance(c, float | int) else np.asarray(c)[..., None, None]
-    factor = np.maximum(1.0 + _SIDE_SIGN * b * (1.0 - c * valence[..., None]), 0.0)
+    # 1 + (sign * b) * (1 - c v), computed from the valence outward so that the factor keeps its memory layout
+    # (a column-major crowd's stays column-major, for _scale_asymmetric's loops over the avatars; a row-major
+    # factor made each of its multiplications five times slower). (x * b) * sign is (sign * b) * x to the bit:
+    # sign is +-1.
+    factor = np.multiply(c, valence[..., None])
+    np.subtract(1.0, factor, out=factor)
+    factor = _times(factor, b)
+    factor = _times(factor, _SIDE_SIGN)
+    np.add(1.0, factor, out=factor)
+    np.maximum(factor, 0.0, out=factor)
     # The factor was once applied to all twelve FPAs as 1 + mask * (factor - 1); on the five it is
     # 1 + (factor - 1), which rounds differently from `factor`: kept, so faces keep their last bits.
     factor -= 1.0
     factor += 1.0
     return factor
+
+
+def _times(a: np.ndarray, b: np.ndarray | float) -> np.ndarray:
+    """a * b, in place in `a` when b broadcasts into it."""
+    if np.broadcast_shapes(a.shape, np.shape(b)) == a.shape:
+        np.multiply(a, b, out=a)
+        return a
+    out: np.ndarray = a * b
+    return out
+
+
+def _all_zero(x: np.ndarray | float) -> bool:
+    """True when x is 0 everywhere (a crowd with no bias): Eq. 4's factor is then exactly 1."""
+    return _is_zero(x) or (isinstance(x, np.ndarray) and not x.any())
 
 
 def _scale_asymmetric(fpa: np.ndarray, factor: np.ndarray) -> None:
@@ -227,6 +257,11 @@ def compose(
             np.divide(left, 2.0, out=left)
             right[...] = left
     if _is_zero(bias):
+        return vad, fpa
+    lead = fpa.shape[:-2]
+    if _all_zero(bias) and np.broadcast_shapes(np.shape(bias), np.shape(bias_valence_weight), lead) == lead:
+        # b = 0 everywhere (a crowd with no bias): each factor is exactly 1 and the five FPAs are in [-1, 1], so
+        # Eq. 4 would change no bit (not skipped when b or c broadcast the face over more leading axes).
         return vad, fpa
     factor = _factor(vad[..., 0], bias, bias_valence_weight)
     if factor.shape[:-2] != fpa.shape[:-2]:  # bias broadcasts the face over more leading axes than the VAD

@@ -49,7 +49,7 @@ import numbers
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -96,7 +96,6 @@ MAX_SECONDS = 3600.0
 #: keyword -> (v, a, d) in [-1, 1]^3; raises UnknownKeyword. E.g. `lambda w: lexicon.lookup(w).vad`.
 Resolver = Callable[[str], tuple[float, float, float]]
 
-_TRACKS = ("left", "right", "bias", "inter_face")  # row order of a flow's tracks in a packed bank
 _UNIT = (-1.0, 1.0)
 
 
@@ -202,8 +201,8 @@ class Flow:
 class FlowBank:
     """Many flows packed into padded arrays, sampled together with one vectorized path.
 
-    Flow n occupies rows 4n..4n+3 (left, right, bias, inter_face) of (4N, K) arrays, K the largest key
-    count; each row is searched only within its own keys, so padding never shows in a sample.
+    The tracks are packed into padded per-segment tables (_Rows: VAD tracks and scalar tracks apart, one-key
+    tracks computed once); each row is searched only within its own keys, so padding never shows in a sample.
     """
 
     def __init__(self, flows: Sequence[Flow]) -> None:
@@ -256,114 +255,273 @@ def render(
 
 # --- sampling ----------------------------------------------------------------------------------------
 
-Locate = Callable[["_Packed", np.ndarray], np.ndarray]
+#: (times (L, M) +inf past each row's count, counts (L,), t (T, L)) -> (T, L) intp: keys <= t per row.
+Locate = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class _Rows:
+    """One group of G * N track rows with C value columns, laid out for sampling: the VAD tracks (G = 2:
+    left, right; C = 3) or the scalar ones (G = 2: bias, inter_face; C = 1), row g * N + n for track g of
+    flow n. A sample is written as (G, C, T, N): G * C runs of N values, what stream.pose.faces reads.
+
+    Cached per bank (built once with it, never changed): everything a sample needs per segment. A live row
+    (two keys or more) of K keys has K + 1 slots; slot s, the number of keys <= t, is the hold of the first
+    key for s = 0, the segment from key s - 1 to key s for 0 < s < K, the hold of the last key for s = K.
+    Per slot (flattened, live row l slot s at l * (M + 1) + s, M the largest K): its start time (+inf for
+    a hold, so that u clips to 0), length h (1 for a hold), ease code (of the key that starts it; a hold's
+    is the held key's), p0 and p1 - p0, and for the cubic ease p1, both chords and h / span at both ends:
+    the same numbers the per-sample arithmetic used to compute, so samples keep every bit.
+    A row with one key never moves and is not sampled: its value is `const`, p0 + 0, which is what that
+    arithmetic gives for a hold whatever the ease (u = 0, so w = 0 and, cubic, every other term is +-0).
+    """
+
+    groups: int
+    columns: int
+    const: np.ndarray  # (G, C, 1, N) float64, every row's first key + 0 (unclipped)
+    live: np.ndarray | None  # (L,) intp rows sampled; None when every row is live
+    live_group: np.ndarray  # (L,) intp the group (track) of each live row
+    live_flow: np.ndarray  # (L,) intp the flow of each live row
+    times: np.ndarray  # (L, M) float64, +inf past each row's count
+    counts: np.ndarray  # (L,) int64
+    base: np.ndarray  # (L,) intp, l * (M + 1)
+    start: np.ndarray  # (L * (M + 1),) float64
+    length: np.ndarray  # (L * (M + 1),) float64
+    ease: np.ndarray  # (L * (M + 1),) int8
+    eases: frozenset[int]  # the ease codes of the live rows' slots
+    p0: np.ndarray  # (C, L * (M + 1)) float64
+    dp: np.ndarray  # (C, L * (M + 1)) float64, p1 - p0
+    p1: np.ndarray  # (C, L * (M + 1)) float64
+    chord0: np.ndarray  # (C, L * (M + 1)) float64, chords of the slot's two keys
+    chord1: np.ndarray
+    ratio0: np.ndarray  # (L * (M + 1),) float64, h / span of the slot's two keys (0 outside a segment)
+    ratio1: np.ndarray
+
+    @classmethod
+    def build(cls, tracks: Sequence[Track], groups: int, columns: int) -> _Rows:
+        """tracks in row order (g * N + n), each with `columns` value columns."""
+        n = len(tracks) // groups
+        counts = np.array([len(track.times) for track in tracks], dtype=np.int64)
+        first = np.array([track.values[0] for track in tracks]).reshape(len(tracks), columns)
+        const = (first + 0.0).T.reshape(columns, groups, 1, n).transpose(1, 0, 2, 3).copy()
+        live = np.flatnonzero(counts > 1)
+        picked = [tracks[r] for r in live.tolist()]
+        rows = len(picked)
+        if not rows:  # every row constant (a flow without bias and inter_face tracks): nothing to sample
+            return cls(groups, columns, _frozen(const), _NO_ROWS, _NO_ROWS, _NO_ROWS, *_no_tables(columns))
+        counts = counts[live]
+        m = int(counts.max()) if rows else 1
+        slots = m + 1
+        times = np.full((rows, m), np.inf)
+        values = np.zeros((rows, m, columns))
+        chords = np.zeros((rows, m, columns))
+        spans = np.zeros((rows, m))
+        ease = np.full((rows, m), _STEP, dtype=np.int8)
+        if rows:  # the keys of every live row, concatenated and scattered (no per-row loop)
+            row_of = np.repeat(np.arange(rows), counts)
+            key_of = np.arange(len(row_of)) - np.repeat(np.cumsum(counts) - counts, counts)
+            times[row_of, key_of] = np.concatenate([t.times for t in picked])
+            spans[row_of, key_of] = np.concatenate([t.spans for t in picked])
+            ease[row_of, key_of] = np.concatenate([t.ease for t in picked])
+            values[row_of, key_of] = np.concatenate([t.values for t in picked])
+            chords[row_of, key_of] = np.concatenate([t.chords for t in picked])
+        # Slot s of a row: keys i = s - 1 and j = s inside (0 < s < count), else the held key i = j.
+        s = np.arange(slots)
+        inside = (s > 0) & (s < counts[:, None])  # (L, M + 1)
+        i = np.where(inside, s - 1, np.minimum(np.maximum(s - 1, 0), counts[:, None] - 1))
+        j = np.where(inside, s, i)
+        at = np.arange(rows)[:, None]
+        ti, tj = times[at, i], times[at, j]
+        h = np.where(inside, tj - ti, 1.0)
+        si, sj = spans[at, i], spans[at, j]
+        ratio0 = np.divide(h, si, out=np.zeros_like(h), where=inside & (si > 0))  # cubic only
+        ratio1 = np.divide(h, sj, out=np.zeros_like(h), where=inside & (sj > 0))
+        code = ease[at, i]
+        eases = frozenset(code[s <= counts[:, None]].tolist())
+        p0, p1 = values[at, i], values[at, j]
+
+        def flat(a: np.ndarray) -> np.ndarray:  # (L, M + 1, C) -> (C, L * (M + 1)), column-major
+            return _frozen(np.ascontiguousarray(a.reshape(rows * slots, columns).T))
+
+        if _CUBIC not in eases:  # the cubic tables are never read: share empty ones (a cheaper build)
+            cubic = _no_tables(columns)[-5:]
+        else:
+            cubic = (
+                flat(p1),
+                flat(chords[at, i]),
+                flat(chords[at, j]),
+                _frozen(ratio0.reshape(-1)),
+                _frozen(ratio1.reshape(-1)),
+            )
+        return cls(
+            groups=groups,
+            columns=columns,
+            const=_frozen(const),
+            live=None if rows == len(tracks) else _frozen(live),
+            live_group=_frozen(live // max(n, 1)),
+            live_flow=_frozen(live % max(n, 1)),
+            times=_frozen(times),
+            counts=_frozen(counts),
+            base=_frozen(np.arange(rows) * slots),
+            start=_frozen(np.where(inside, ti, np.inf).reshape(-1)),
+            length=_frozen(h.reshape(-1)),
+            ease=_frozen(code.reshape(-1)),
+            eases=eases,
+            p0=flat(p0),
+            dp=flat(p1 - p0),
+            p1=cubic[0],
+            chord0=cubic[1],
+            chord1=cubic[2],
+            ratio0=cubic[3],
+            ratio1=cubic[4],
+        )
+
+    def sample(self, t: np.ndarray, locate: Locate, out: np.ndarray) -> None:
+        """Write the values at t (T, N) seconds (wrapped, finite), unclipped, into out (G, C, T, N)."""
+        g, n = self.groups, t.shape[1]
+        every = self.live is None
+        if every:
+            rows_t = np.concatenate([t] * g, axis=1) if g > 1 else t  # (T, G * N), row g * N + n
+        else:
+            out[...] = self.const
+            if not self.live_flow.size:
+                return
+            rows_t = t[:, self.live_flow]
+        flat = locate(self.times, self.counts, rows_t)
+        flat += self.base
+        u = rows_t - self.start.take(flat)
+        u /= self.length.take(flat)
+        np.clip(u, 0.0, 1.0, out=u)
+        eases = self.eases
+        code = self.ease.take(flat) if len(eases) > 1 else None
+        if eases == {_CUBIC}:
+            res = self._hermite(u, flat)
+        else:
+            if code is not None:
+                w = np.select([code == _LINEAR, code == _SMOOTH], [u, u * u * (3.0 - 2.0 * u)], 0.0)  # step: 0
+            elif _LINEAR in eases:
+                w = u
+            elif _SMOOTH in eases:
+                w = u * u * (3.0 - 2.0 * u)
+            else:  # step only
+                w = np.zeros_like(u)
+            if every and _CUBIC not in eases:
+                # p0 + w (p1 - p0) per track, straight into that track's (C, T, N) run of `out` (take is a third
+                # of the time of indexing, and an output laid out as its inputs keeps every loop contiguous).
+                d = np.empty_like(out[0])
+                for k in range(g):  # a loop over the two tracks, not over rows or times
+                    at = flat[:, k * n : (k + 1) * n]
+                    self.dp.take(at, axis=1, out=d)
+                    d *= w[:, k * n : (k + 1) * n]
+                    self.p0.take(at, axis=1, out=out[k])
+                    out[k] += d
+                return
+            d = self.dp.take(flat, axis=1)
+            d *= w
+            res = np.add(self.p0.take(flat, axis=1), d, out=d)
+            if code is not None and _CUBIC in eases:
+                cubic = code == _CUBIC
+                if cubic.any():
+                    res = np.where(cubic, self._hermite(u, flat), res)
+        if every:
+            for k in range(g):
+                out[k] = res[:, :, k * n : (k + 1) * n]
+        else:
+            out[self.live_group, :, :, self.live_flow] = np.moveaxis(res, -1, 0)
+
+    def _hermite(self, u: np.ndarray, flat: np.ndarray) -> np.ndarray:
+        # Cubic Hermite with h * tangent = chord * (h / span); inside a segment both spans are >= h > 0.
+        p0, p1 = self.p0.take(flat, axis=1), self.p1.take(flat, axis=1)
+        ri, rj = self.ratio0.take(flat), self.ratio1.take(flat)
+        uu = u
+        u2, u3 = uu * uu, uu * uu * uu
+        hermite: np.ndarray = (
+            (2 * u3 - 3 * u2 + 1) * p0
+            + (u3 - 2 * u2 + uu) * ri * self.chord0.take(flat, axis=1)
+            + (3 * u2 - 2 * u3) * p1
+            + (u3 - u2) * rj * self.chord1.take(flat, axis=1)
+        )
+        return hermite
+
+
+_NO_ROWS = _frozen(np.zeros(0, dtype=np.intp))
+_NO_EASES = _frozen(np.zeros(0, dtype=np.int8))
+_EMPTY = {c: _frozen(np.zeros((c, 0))) for c in (1, 3)}
+
+
+def _no_tables(columns: int) -> tuple[Any, ...]:
+    """_Rows' fields from times to ratio1 for no live rows (shared, read-only)."""
+    empty, flat = _EMPTY[columns], _EMPTY[1][0]
+    return (
+        _EMPTY[1],
+        _NO_ROWS,
+        _NO_ROWS,
+        flat,
+        flat,
+        _NO_EASES,
+        frozenset(),
+        empty,
+        empty,
+        empty,
+        empty,
+        empty,
+        flat,
+        flat,
+    )
 
 
 @dataclass(frozen=True, eq=False)
 class _Packed:
-    """R = 4N track rows padded to K keys, flattened to (R * K, ...) so that row r, key k is r * K + k.
+    """N flows for sampling: their VAD tracks and their scalar tracks as two row groups (_Rows).
 
-    Values and chords are column-major, (3, R * K): a gather then gives (3, T, R), whose every operation
-    loops over the T * R samples (numpy is slow on a trailing axis of 3, fast on long ones).
+    Built once per FlowBank (and per Flow), read-only: a bank is rebuilt, never updated, when its flows change.
     """
 
-    k: int
-    counts: np.ndarray  # (R,) int64 real keys per row
-    times: np.ndarray  # (R, K) float64, +inf past a row's count
-    values: np.ndarray  # (3, R * K) float64; a scalar track uses column 0
-    chords: np.ndarray  # (3, R * K) float64
-    spans: np.ndarray  # (R * K,) float64
-    ease: np.ndarray  # (R * K,) int8
+    vad: _Rows  # left, right: C = 3
+    scalar: _Rows  # bias, inter_face: C = 1
     duration: np.ndarray  # (N,) float64
-    loop: np.ndarray  # (N,) bool
+    wrap: np.ndarray  # (N,) bool: the flows that loop (with a duration > 0)
+    period: np.ndarray  # (N,) float64: the duration where wrap, else 1
 
     @classmethod
     def build(cls, flows: Sequence[Flow]) -> _Packed:
-        rows = [track for flow in flows for track in flow.tracks]
-        k = max((len(track.times) for track in rows), default=1)
-        r = len(rows)
-        counts = np.zeros(r, dtype=np.int64)
-        times = np.full((r, k), np.inf)
-        values = np.zeros((r, k, 3))
-        chords = np.zeros((r, k, 3))
-        spans = np.zeros((r, k))
-        ease = np.full((r, k), _STEP, dtype=np.int8)
-        for i, track in enumerate(rows):  # construction only; sampling has no per-row loop
-            n, c = track.values.shape
-            counts[i] = n
-            times[i, :n] = track.times
-            values[i, :n, :c] = track.values
-            chords[i, :n, :c] = track.chords
-            spans[i, :n] = track.spans
-            ease[i, :n] = track.ease
         duration = np.array([flow.duration for flow in flows], dtype=np.float64)
-        loop = np.array([flow.loop for flow in flows], dtype=bool)
+        wrap = np.array([flow.loop for flow in flows], dtype=bool) & (duration > 0)
         return cls(
-            k,
-            _frozen(counts),
-            _frozen(times),
-            _frozen(np.ascontiguousarray(values.reshape(r * k, 3).T)),
-            _frozen(np.ascontiguousarray(chords.reshape(r * k, 3).T)),
-            _frozen(spans.reshape(r * k)),
-            _frozen(ease.reshape(r * k)),
+            _Rows.build([f.left for f in flows] + [f.right for f in flows], 2, 3),
+            _Rows.build([f.bias for f in flows] + [f.inter_face for f in flows], 2, 1),
             _frozen(duration),
-            _frozen(loop),
+            _frozen(wrap),
+            _frozen(np.where(wrap, duration, 1.0)),
         )
 
     def sample(self, t: np.ndarray, locate: Locate) -> FlowSample:
-        """t (T, N) finite float64 -> FlowSample with (T, N, ...) arrays."""
-        n = self.duration.shape[0]
-        wrap = self.loop & (self.duration > 0)
-        t = np.where(wrap & (t >= 0), np.mod(t, np.where(wrap, self.duration, 1.0)), t)
-        rows = np.repeat(t, len(_TRACKS), axis=1)  # (T, 4N), flow-major like the rows
-        out = self._interpolate(rows, locate(self, rows)).reshape(3, t.shape[0], n, len(_TRACKS))
-        return FlowSample(  # vad is a column-major (T, N, 2, 3): the layout stream.pose.faces loops fastest over
-            vad=np.clip(out[:, :, :, 0:2].transpose(1, 2, 3, 0), *_UNIT),
-            bias=np.clip(out[0, :, :, 2], *BIAS_RANGE),
-            inter_face=np.clip(out[0, :, :, 3], *INTER_FACE_RANGE),
-        )
+        """t (T, N) finite float64 -> FlowSample with (T, N, ...) arrays (new ones).
 
-    def _interpolate(self, t: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """t (T, R) seconds, idx (T, R) index of the last key <= t in its row (-1 before the first).
-
-        Returns (3, T, R) float64 (column-major, as `values`), unclamped.
+        vad is a column-major (T, N, 2, 3), memory (2, 3, T, N): the pose layout of stream.pose.faces, so that
+        a crowd copies a sample into its poses in six runs of N.
         """
-        inside = (idx >= 0) & (idx < self.counts - 1)  # else hold: before the first key or after the last
-        i = np.maximum(idx, 0)
-        j = np.where(inside, i + 1, i)
-        base = np.arange(t.shape[1]) * self.k
-        ti = self.times.ravel()[base + i]
-        h = np.where(inside, self.times.ravel()[base + j] - ti, 1.0)  # > 0 inside: equal times are skipped
-        u = np.clip(np.where(inside, (t - ti) / h, 0.0), 0.0, 1.0)
-        fi, fj = base + i, base + j
-        p0, p1 = self.values[:, fi], self.values[:, fj]
-        code = self.ease[fi]
-        w = np.select([code == _LINEAR, code == _SMOOTH], [u, u * u * (3.0 - 2.0 * u)], 0.0)  # step: 0
-        out: np.ndarray = p0 + w * (p1 - p0)
-        cubic = code == _CUBIC
-        if cubic.any():
-            # Cubic Hermite with h * tangent = chord * (h / span); inside a segment both spans are >= h > 0.
-            si, sj = self.spans[fi], self.spans[fj]
-            ri = np.divide(h, si, out=np.zeros_like(h), where=inside & (si > 0))
-            rj = np.divide(h, sj, out=np.zeros_like(h), where=inside & (sj > 0))
-            uu = u
-            u2, u3 = uu * uu, uu * uu * uu
-            hermite = (
-                (2 * u3 - 3 * u2 + 1) * p0
-                + (u3 - 2 * u2 + uu) * ri * self.chords[:, fi]
-                + (3 * u2 - 2 * u3) * p1
-                + (u3 - u2) * rj * self.chords[:, fj]
-            )
-            out = np.where(cubic, hermite, out)
-        return out
+        n = self.duration.shape[0]
+        if self.wrap.any():
+            # fmod is np.mod for the t >= 0 kept (both exact there), at a third of the cost.
+            t = np.where(self.wrap & (t >= 0), np.fmod(t, self.period), t)
+        vad = np.empty((2, 3, t.shape[0], n))
+        self.vad.sample(t, locate, vad)
+        np.clip(vad, *_UNIT, out=vad)
+        scalar = np.empty((2, 1, t.shape[0], n))
+        self.scalar.sample(t, locate, scalar)
+        bias, inter_face = scalar[0, 0], scalar[1, 0]
+        np.clip(bias, *BIAS_RANGE, out=bias)
+        np.clip(inter_face, *INTER_FACE_RANGE, out=inter_face)
+        return FlowSample(vad=vad.transpose(2, 3, 0, 1), bias=bias, inter_face=inter_face)
 
 
-def _locate_sorted(packed: _Packed, t: np.ndarray) -> np.ndarray:
-    """np.searchsorted per row: for one flow's 4 rows (a loop over tracks, not over times)."""
-    idx = np.empty(t.shape, dtype=np.intp)
+def _locate_sorted(times: np.ndarray, counts: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """np.searchsorted per row: for one flow's rows (a loop over tracks, not over times)."""
+    slot = np.empty(t.shape, dtype=np.intp)
     for r in range(t.shape[1]):
-        idx[:, r] = np.searchsorted(packed.times[r, : packed.counts[r]], t[:, r], side="right") - 1
-    return idx
+        slot[:, r] = np.searchsorted(times[r, : counts[r]], t[:, r], side="right")
+    return slot
 
 
 #: Key counts up to which _locate_bisect counts keys instead of bisecting: K compare-and-adds beat
@@ -371,28 +529,29 @@ def _locate_sorted(packed: _Packed, t: np.ndarray) -> np.ndarray:
 _COUNT_KEYS = 8
 
 
-def _locate_bisect(packed: _Packed, t: np.ndarray) -> np.ndarray:
+def _locate_bisect(times: np.ndarray, counts: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Vectorized upper-bound search of every (time, row) pair at once; no per-item loop.
 
-    The index of the last key <= t is the number of keys <= t, less one (times are sorted and padded with
-    +inf): counted over the K key columns for small K, else by bisection in log2(K) steps.
+    The number of keys <= t (times are sorted and padded with +inf): counted over the K key columns for
+    small K, else by bisection in log2(K) steps.
     """
-    if packed.k <= _COUNT_KEYS:
-        idx = np.full(t.shape, -1, dtype=np.intp)
-        for key in packed.times.T:  # a loop over key columns, not over times or rows
-            idx += key <= t
-        return idx
-    flat = packed.times.ravel()
-    base = np.arange(t.shape[1]) * packed.k
+    k = times.shape[1]
+    if k <= _COUNT_KEYS:
+        slot = np.zeros(t.shape, dtype=np.intp)
+        for key in times.T:  # a loop over key columns, not over times or rows
+            slot += key <= t
+        return slot
+    flat = times.ravel()
+    base = np.arange(t.shape[1]) * k
     lo = np.zeros(t.shape, dtype=np.intp)
-    hi = np.broadcast_to(packed.counts, t.shape).astype(np.intp)  # search each row's own keys only
-    for _ in range(max(packed.k, 1).bit_length()):  # each step at least halves hi - lo <= K
+    hi = np.broadcast_to(counts, t.shape).astype(np.intp)  # search each row's own keys only
+    for _ in range(max(k, 1).bit_length()):  # each step at least halves hi - lo <= K
         mid = (lo + hi) >> 1
         active = lo < hi
-        later = flat[base + np.minimum(mid, packed.k - 1)] > t
+        later = flat[base + np.minimum(mid, k - 1)] > t
         lo = np.where(active & ~later, mid + 1, lo)
         hi = np.where(active & later, mid, hi)
-    return lo - 1
+    return lo
 
 
 def _check_times(times: object, field: str) -> np.ndarray:

@@ -53,8 +53,9 @@ def predict(vad: np.ndarray, beta: np.ndarray) -> np.ndarray:
     x = np.asarray(vad, dtype=np.float64)
     y = np.empty_like(x, shape=(*x.shape[:-1], beta.shape[-1]))
     np.einsum("...k,kj->...j", x, beta, out=y)
-    np.minimum(y, FPA_HIGH, out=y)  # np.clip, with two ufuncs: the same values, less overhead per call
-    np.maximum(y, FPA_LOW, out=y)
+    # One pass of np.clip with the per-FPA bounds; it equals np.minimum then np.maximum to the bit because
+    # einsum's sum starts from +0 (it zeroes `out`, then adds), so y holds no -0, the one value where they differ.
+    np.clip(y, FPA_LOW, FPA_HIGH, out=y)
     return y
 
 

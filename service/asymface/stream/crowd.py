@@ -15,7 +15,8 @@ Readings made here:
   settles). A settled face is computed once, when the state is written, and gathered from `rest_fpa`;
   each evaluation computes only the moving avatars, all of them (of every view passed) in one
   stream.pose.faces call, which is one asymmetry.compose call.
-- Speed of a tick: View.poses returns its poses column-major (see stream.pose.faces), and a view keeps,
+- Speed of a tick: the crowd stores origin and target column-major and View.poses returns its poses so
+  (see stream.pose.faces), blended in place in its own copy of the targets; a view keeps,
   with its FlowBank, its flow avatars' start times; both are rebuilt when `flows_generation` or
   `generation` changes, which every write that starts, replaces or stops a flow does. A view whose every
   requested avatar plays a flow copies the bank's sample as it is, without gathering by position.
@@ -158,8 +159,9 @@ class Crowd:
     def _allocate(self, capacity: int) -> None:
         self._index: dict[str, int] = {}
         self._states: list[AvatarState | None] = [None]
-        self.origin = np.zeros((capacity, POSE_SIZE))
-        self.target = np.zeros((capacity, POSE_SIZE))
+        # Column-major, (10, capacity) seen as (capacity, 10): View.poses reads them in runs of avatars.
+        self.origin = _column_major(capacity)
+        self.target = _column_major(capacity)
         self.start = np.zeros(capacity)
         self.span = np.zeros(capacity)
         self.ease = np.zeros(capacity, dtype=np.int8)
@@ -410,7 +412,11 @@ class Crowd:
             "speaking",
         ):
             old = getattr(self, name)
-            new = np.zeros((capacity, *old.shape[1:]), dtype=old.dtype)
+            new = (
+                _column_major(capacity)
+                if name in ("origin", "target")
+                else np.zeros((capacity, *old.shape[1:]), dtype=old.dtype)
+            )
             new[: old.shape[0]] = old
             setattr(self, name, new)
         for name in ("rest_vad", "rest_fpa", "regions"):
@@ -454,6 +460,11 @@ class Crowd:
         self.version += 1
         if self._watchers:
             self._notify({state.id})
+
+
+def _column_major(capacity: int) -> np.ndarray:
+    """(capacity, 10) float64 zeros, column-major."""
+    return np.zeros((POSE_SIZE, capacity)).T
 
 
 def _rest_pose(state: AvatarState) -> np.ndarray:
@@ -511,11 +522,14 @@ class View:
     def take(self, array: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
         """array[rows] (or array[rows[at]]), a slice (no copy: do not write to it) when rows are consecutive."""
         rows = self.rows
-        if at is not None:
-            picked: np.ndarray = array[rows[at]]
+        if at is None and self._slice is not None:
+            whole: np.ndarray = array[self._slice]
+            return whole
+        rows = rows if at is None else rows[at]
+        if array.ndim == 2 and not array.flags.c_contiguous:  # the column-major poses stay column-major
+            picked: np.ndarray = array.T.take(rows, axis=1).T
             return picked
-        whole: np.ndarray = array[self._slice] if self._slice is not None else array[rows]
-        return whole
+        return array.take(rows, axis=0)
 
     def settled_from(self) -> float:
         """The time from which none of the view's avatars moves (until the crowd changes); -inf if empty."""
@@ -533,16 +547,17 @@ class View:
         """
         c = self.crowd
         target = self.take(c.target, at)
-        dest = np.empty((POSE_SIZE, len(target))).T  # a copy (flows write into it), column-major
+        dest = np.empty((POSE_SIZE, len(target))).T  # a copy (flows write into it, then the blend), column-major
         dest[...] = target
         if c.flow_count:
-            self._flows_into(dest, np.arange(len(self._ids)) if at is None else at, t)
+            self._flows_into(dest, at, t)
         span = self.take(c.span, at)
         since = t - self.take(c.start, at)
         u = np.where(span > 0.0, np.clip(since / np.where(span > 0.0, span, 1.0), 0.0, 1.0), since >= 0.0)
-        return blend(self.take(c.origin, at), dest, ease_weight(self.take(c.ease, at), u.astype(np.float64)))
+        w = ease_weight(self.take(c.ease, at), u.astype(np.float64))
+        return blend(self.take(c.origin, at), dest, w, out=dest)
 
-    def _flows_into(self, dest: np.ndarray, pos: np.ndarray, t: float) -> None:
+    def _flows_into(self, dest: np.ndarray, at: np.ndarray | None, t: float) -> None:
         c = self.crowd
         rows = self.rows
         key = (c.generation, c.flows_generation)
@@ -555,15 +570,20 @@ class View:
             self._bank_key = key
         if self._bank is None:
             return
-        # Column of each requested position in the bank, -1 for avatars without a flow.
-        col = np.searchsorted(self._flow_at, pos)
-        col = np.minimum(col, len(self._flow_at) - 1)
-        hit = self._flow_at[col] == pos
-        if not hit.any():
-            return
+        every = at is None and self._flow_at.size == len(self._ids)
+        if not every:
+            pos = np.arange(len(self._ids)) if at is None else at
+            # Column of each requested position in the bank, -1 for avatars without a flow.
+            col = np.searchsorted(self._flow_at, pos)
+            col = np.minimum(col, len(self._flow_at) - 1)
+            hit = self._flow_at[col] == pos
+            if not hit.any():
+                return
+            every = pos.size == self._flow_at.size and bool(hit.all())
         s = self._bank.sample((t - self._flow_start)[None, :])
-        if pos.size == self._flow_at.size and hit.all():
-            # Every requested avatar plays a flow, in bank order (pos is sorted): write the sample as it is.
+        if every:
+            # Every requested avatar plays a flow, in bank order (pos is sorted): write the sample as it is
+            # (the sample's layout is the poses': six runs of avatars, copied as they are).
             dest[:, 0:6].reshape(-1, 2, 3)[...] = s.vad[0]
             dest[:, 6] = s.inter_face[0]
             dest[:, 7] = s.bias[0]

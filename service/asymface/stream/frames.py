@@ -41,6 +41,7 @@ __all__ = [
     "RECORD_FIELDS",
     "VERSION",
     "BinaryFrame",
+    "FullFrames",
     "binary_frame",
     "decode_binary",
     "encode_binary",
@@ -108,8 +109,62 @@ def binary_frame(seq: int, t: float, records: bytes, *, flags: int = 0, skipped:
 
 
 def encode_binary(seq: int, t: float, index: np.ndarray, fpa: np.ndarray, *, flags: int = 0, skipped: int = 0) -> bytes:
-    """One binary frame: index (n,) positions in the subscription, fpa (n, 24) or (n, 2, 12), any float."""
-    return binary_frame(seq, t, encode_records(index, fpa), flags=flags, skipped=skipped)
+    """One binary frame: index (n,) positions in the subscription, fpa (n, 24) or (n, 2, 12), any float.
+
+    Built in one buffer, header in front (the same bytes as binary_frame of encode_records, one copy fewer).
+    """
+    data = _buffer(len(index))
+    records = _records(data)
+    records["index"] = index
+    return _finish(data, records, seq, t, fpa, flags, skipped)
+
+
+class FullFrames:
+    """Full binary frames of `count` records (indices 0..count-1) built in one reused buffer.
+
+    A cache for one session's ticks: the buffer and its indices are written once, each frame() then writes
+    only the header and the faces and returns them as new bytes (one copy; the buffer is never handed out).
+    A session makes a new one when its subscription's size changes. Holds 24 + 100 * count bytes.
+    """
+
+    def __init__(self, count: int) -> None:
+        self.count = count
+        self._data = _buffer(count)
+        self._records = _records(self._data)
+        self._records["index"] = np.arange(count)
+
+    def frame(self, seq: int, t: float, fpa: np.ndarray, *, skipped: int = 0) -> bytes:
+        """The frame of fpa (count, 24) or (count, 2, 12), any float and layout, flags 0."""
+        return _finish(self._data, self._records, seq, t, fpa, 0, skipped)
+
+
+def _buffer(count: int) -> np.ndarray:
+    return np.empty(HEADER.size + count * RECORD.itemsize, dtype=np.uint8)
+
+
+def _records(data: np.ndarray) -> np.ndarray:
+    records: np.ndarray = data[HEADER.size :].view(RECORD)
+    return records
+
+
+def _finish(
+    data: np.ndarray, records: np.ndarray, seq: int, t: float, fpa: np.ndarray, flags: int, skipped: int
+) -> bytes:
+    # One cast-and-copy pass straight into the records, whatever the layout of `fpa` (evaluate's is column-major).
+    records["fpa"].reshape(np.shape(fpa))[...] = fpa
+    HEADER.pack_into(
+        data.data,  # the buffer as a memoryview
+        0,
+        MAGIC,
+        VERSION,
+        flags,
+        seq & 0xFFFFFFFF,
+        t,
+        len(records),
+        FLOATS_PER_AVATAR,
+        min(max(skipped, 0), 0xFFFF),
+    )
+    return data.tobytes()
 
 
 def decode_binary(data: bytes) -> BinaryFrame:

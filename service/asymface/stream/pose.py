@@ -107,15 +107,19 @@ def ease_weight(code: np.ndarray, u: np.ndarray) -> np.ndarray:
     return w
 
 
-def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     """a * (1 - w) + b * w on (..., 10) poses with w (...): exact at w = 0 and w = 1.
 
-    The result has b's memory layout (a crowd's poses come column-major from View.poses, see faces).
+    The result has b's memory layout (a crowd's poses come column-major from View.poses, see faces). `out`
+    (which may be b itself, as View.poses passes its own copy) receives it; else it is a new array.
     """
     ww = np.expand_dims(w, -1)
-    out: np.ndarray = np.empty_like(b, shape=np.broadcast_shapes(a.shape, b.shape, ww.shape))
-    np.multiply(a, 1.0 - ww, out=out)
-    out += b * ww
+    shape = np.broadcast_shapes(a.shape, b.shape, ww.shape)
+    if out is None:
+        out = np.empty_like(b, shape=shape)
+    # b * w first, so that out may be b; the sum is the same either way round.
+    np.multiply(b, ww, out=out)
+    out += a * (1.0 - ww)
     return out
 
 

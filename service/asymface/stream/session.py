@@ -51,10 +51,9 @@ from .frames import (
     FLOATS_PER_AVATAR,
     HEADER,
     MAGIC,
-    RECORD,
     VERSION,
-    binary_frame,
-    encode_records,
+    FullFrames,
+    encode_binary,
     json_avatars,
     json_frame,
 )
@@ -168,6 +167,7 @@ class StreamSession:
         self._rest_from = math.inf
         self._rest_payload = b""
         self._rest_count = -1  # records in _rest_payload when it is binary, else -1
+        self._full: FullFrames | None = None  # the buffer of full binary frames, for the subscription's size
 
     # --- the subscription ---------------------------------------------------------------------------
 
@@ -418,47 +418,55 @@ class StreamSession:
         else:
             views = self._views()
             _, fpa = evaluate(views, t)
-            ids = self.avatars
-            index = np.arange(len(ids))
-            full = True
+            n = len(fpa)
+            index: np.ndarray | None = None  # None: a full frame
             plan = self.outputs
             weights = self._weights(views) if plan is not None else None
             if self.changes_only:
-                f32 = fpa.reshape(len(ids), FLOATS_PER_AVATAR).astype(np.float32)
+                # One cast pass into the float32 faces (the same values as fpa.reshape(n, 24).astype(np.float32)).
+                f32 = np.empty((n, FLOATS_PER_AVATAR), dtype=np.float32)
+                f32.reshape(fpa.shape)[...] = fpa
                 if weights is not None:
                     f32 = np.concatenate((f32, weights.astype(np.float32)), axis=1)
                 last, self._last = self._last, f32
                 if last is not None:
-                    full = False
                     index = np.flatnonzero((f32 != last).any(axis=1))
                     if not index.size:
                         return None
-                    fpa = fpa[index]
-                    ids = [ids[i] for i in index.tolist()]
-                    if weights is not None:
-                        weights = weights[index]
-            if binary:
-                payload = encode_records(index, fpa)
-            elif plan is None:
-                payload = json_avatars(ids, fpa)
-            else:
-                payload = json_avatars(ids, fpa, plan.render(fpa, weights))
-            rest_from = max((v.settled_from() for v in views), default=-math.inf)
-            if full and t >= rest_from:
-                self._rest_key, self._rest_from, self._rest_payload = key, rest_from, payload
-                self._rest_count = len(payload) // RECORD.itemsize if binary else -1
-            else:
-                self._rest_key = None
-            if not full:
+            if index is not None:  # changes_only, after the first frame: the avatars that changed
                 self.frames += 1
                 self._pending_skips = 0
+                self._rest_key = None
                 if binary:
-                    return binary_frame(seq, t, payload, flags=FLAG_CHANGES_ONLY, skipped=skipped)
-                return json_frame(seq, t, payload, skipped=skipped)
+                    # f32 holds fpa cast to float32: the records' values, without casting fpa[index] again.
+                    faces = f32[index, :FLOATS_PER_AVATAR]
+                    return encode_binary(seq, t, index, faces, flags=FLAG_CHANGES_ONLY, skipped=skipped)
+                ids = self.avatars
+                picked = [ids[i] for i in index.tolist()]
+                rendered = None if plan is None or weights is None else plan.render(fpa[index], weights[index])
+                return json_frame(seq, t, json_avatars(picked, fpa[index], rendered), skipped=skipped)
+            rest_from = max((v.settled_from() for v in views), default=-math.inf)
+            if binary:
+                self.frames += 1
+                self._pending_skips = 0
+                full = self._full
+                if full is None or full.count != n:
+                    full = self._full = FullFrames(n)
+                frame = full.frame(seq, t, fpa, skipped=skipped)
+                if t >= rest_from:
+                    self._rest_key, self._rest_from, self._rest_payload = key, rest_from, frame[HEADER.size :]
+                    self._rest_count = n
+                else:
+                    self._rest_key = None
+                return frame
+            payload = json_avatars(self.avatars, fpa, None if plan is None else plan.render(fpa, weights))
+            if t >= rest_from:
+                self._rest_key, self._rest_from, self._rest_payload = key, rest_from, payload
+                self._rest_count = -1
+            else:
+                self._rest_key = None
         self.frames += 1
         self._pending_skips = 0
-        if binary:
-            return binary_frame(seq, t, payload, skipped=skipped)
         return json_frame(seq, t, payload, skipped=skipped)
 
     def _weights(self, views: list[View]) -> np.ndarray:
