@@ -838,7 +838,9 @@ class FrameHeads(Counter):
 
 async def watch_crowd(server: Server, ids: list[str], window: float, changes_only: bool) -> dict[str, Any]:
     """Frames, skipped ticks (as the frames report them), ticks elapsed, mean frame MB and server CPU (cores,
-    all its threads) over `window`, which starts at the first frame after subscribing."""
+    all its threads) over `window`, which starts SETTLE_S after the first frame: the first frame of a new
+    subscription also builds the session's caches (a FlowBank of 20,000 flows takes about half a second), which
+    `first_ms` reports (subscribe -> first frame) instead of counting it as missed ticks."""
     loop = asyncio.get_running_loop()
     opened: asyncio.Future[None] = loop.create_future()
     hello = {"type": "hello", "fps": FPS, "encoding": "binary", "changes_only": changes_only}
@@ -846,7 +848,10 @@ async def watch_crowd(server: Server, ids: list[str], window: float, changes_onl
     _, reader = await loop.create_connection(lambda: FrameHeads(messages, opened), HOST, server.port)
     try:
         await asyncio.wait_for(opened, 30)
+        subscribed = time.monotonic()
         await asyncio.wait_for(reader.first, 60)
+        first_ms = (time.monotonic() - subscribed) * 1e3
+        await asyncio.sleep(SETTLE_S)
         frames0, skipped0, size0 = reader.frames, reader.skipped, reader.size
         t0, cpu0 = time.monotonic(), server.cpu_seconds()
         await asyncio.sleep(window)
@@ -862,6 +867,7 @@ async def watch_crowd(server: Server, ids: list[str], window: float, changes_onl
         "ticks": round(elapsed * FPS),
         "frame_mb": size / max(frames, 1) / 1e6,
         "cpu": cpu,
+        "first_ms": first_ms,
     }
 
 
@@ -894,7 +900,8 @@ def crowd_row(out: dict[str, Any], n: int, label: str, doc: dict[str, Any]) -> N
     cores = f"{doc['cpu']:4.2f} cores" + (" (over one core: threads)" if doc["cpu"] > 1.0 else "")
     print(
         f"  crowd {n} {label:19} frames {doc['frames']:4}/{doc['ticks']:4} ticks  skipped {doc['skipped']:4} "
-        f"({doc['missed']:5.1%}, goal < 1%)  {doc['frame_mb']:5.2f} MB/frame  server cpu {cores}"
+        f"({doc['missed']:5.1%}, goal < 1%)  {doc['frame_mb']:5.2f} MB/frame  server cpu {cores}  "
+        f"first frame {doc['first_ms']:4.0f} ms"
     )
     print(f"    {floor_text(doc['floor'])}")
 
