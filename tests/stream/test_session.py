@@ -347,3 +347,22 @@ def test_a_replaced_crowd_pushes_and_an_unsubscribed_session_never_spins() -> No
     send(s, T0 + 0.01, type="unsubscribe")
     assert texts(s.advance(T0 + 0.01))[0]["type"] == "subscribed"
     assert s.next_deadline() == T0 + 0.01 + Limits().idle_timeout_s  # the push was dropped with the subscription
+
+
+def test_sessions_at_one_fps_tick_on_one_grid_whenever_they_said_hello() -> None:
+    c, w = crowd()
+    w.set("a", target("happy"), now=T0)
+    early = session_with(c, "a", fps=60)
+    late = StreamSession(c, resolve, T0 + 0.0123)
+    send(late, T0 + 0.0123, type="hello", fps=60, encoding="binary")
+    send(late, T0 + 0.0123, type="subscribe", avatars=["a"])
+    early.advance(T0)
+    (first,) = frames(late.advance(T0 + 0.0123))
+    assert first.t == pytest.approx(T0 + 0.0123)  # the full frame of a subscription comes at once
+    assert early.next_deadline() == late.next_deadline() == (round(T0 * 60) + 1) / 60
+    for _ in range(5):
+        deadline = early.next_deadline()
+        assert deadline is not None and deadline == late.next_deadline()
+        (a,) = frames(early.advance(deadline))
+        (b,) = frames(late.advance(deadline))
+        assert a.t == b.t and a.t * 60 == pytest.approx(round(a.t * 60))
