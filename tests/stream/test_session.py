@@ -12,7 +12,7 @@ import pytest
 from asymface.stream.crowd import Crowd, View, evaluate
 from asymface.stream.frames import FLAG_CHANGES_ONLY, decode_binary
 from asymface.stream.protocol import CLOSE_NORMAL, CLOSE_POLICY, CLOSE_TOO_BIG, CLOSE_UNSUPPORTED
-from asymface.stream.session import Limits, StreamSession
+from asymface.stream.session import FaceMemo, Limits, StreamSession
 
 from .helpers import crowd, resolve, target
 
@@ -366,3 +366,32 @@ def test_sessions_at_one_fps_tick_on_one_grid_whenever_they_said_hello() -> None
         (a,) = frames(early.advance(deadline))
         (b,) = frames(late.advance(deadline))
         assert a.t == b.t and a.t * 60 == pytest.approx(round(a.t * 60))
+
+
+def test_sessions_sharing_a_face_memo_send_what_each_computes_alone_and_a_write_invalidates_it() -> None:
+    c, w = crowd()
+    w.set("a", target("happy"), now=T0 - 1)
+    w.set("a", target("sad", transition_s=10.0), now=T0)  # moving for the whole test
+    memo = FaceMemo()
+
+    def make(memo: FaceMemo | None) -> StreamSession:
+        s = StreamSession(c, resolve, T0, memo=memo)
+        send(s, T0, type="hello", fps=10, encoding="binary")
+        send(s, T0, type="subscribe", avatars=["a"])
+        s.advance(T0)
+        return s
+
+    one, two, alone = make(memo), make(memo), make(None)
+    deadline = one.next_deadline()
+    assert deadline is not None
+    a, b, c0 = (frames(s.advance(deadline))[0] for s in (one, two, alone))
+    np.testing.assert_array_equal(a.fpa, c0.fpa)
+    np.testing.assert_array_equal(b.fpa, c0.fpa)
+    # A write between two sessions' frames of one tick: the second shows it, as it would alone.
+    deadline += 0.1
+    (a,) = frames(one.advance(deadline))
+    w.set("a", target("angry", transition_s=0.0), now=deadline - 0.5)
+    (b,) = frames(two.advance(deadline))
+    (c1,) = frames(alone.advance(deadline))
+    np.testing.assert_array_equal(b.fpa, c1.fpa)
+    assert not np.array_equal(a.fpa, b.fpa)

@@ -24,7 +24,7 @@ from ..hub.base import Hub
 from ..settings import Settings
 from ..stream.pose import Resolver
 from ..stream.protocol import CLOSE_INTERNAL_ERROR, CLOSE_POLICY, CLOSE_TRY_AGAIN_LATER
-from ..stream.session import Limits, StreamSession
+from ..stream.session import FaceMemo, Limits, StreamSession
 from .auth import Keys, key_from_headers
 from .openapi import operation_id
 
@@ -38,14 +38,31 @@ class Streams:
     def __init__(self) -> None:
         self.offset = time.time() - time.monotonic()  # wall-clock timeline, monotonic ticks
         self.ticker = Ticker()
+        self.memo = FaceMemo()
         self.open: set[StreamSession] = set()
+        self._alarms: dict[StreamSession, _Alarm] = {}  # the sessions a write may wake (see touched)
         self._frames = 0
         self._skipped = 0
 
+    def touched(self, ids: AbstractSet[str] | None) -> None:
+        """The crowd's watcher: one clock read for every session, so all those a write wakes push the same t."""
+        if not self._alarms:
+            return
+        now = time.monotonic() + self.offset
+        for session, alarm in self._alarms.items():
+            if session.touched(ids, now):
+                alarm.ring()
+
     def closed(self, session: StreamSession) -> None:
         self.open.discard(session)
+        self._alarms.pop(session, None)
         self._frames += session.frames
         self._skipped += session.skipped
+
+    def alarm(self, session: StreamSession) -> _Alarm:
+        """The alarm that wakes `session`'s sending loop, rung by touched() on writes until closed()."""
+        alarm = self._alarms[session] = _Alarm()
+        return alarm
 
     def stats(self) -> dict[str, int]:
         return {
@@ -108,7 +125,13 @@ class Ticker:
             alarm.ring()
 
 
-async def drive(websocket: WebSocket, session: StreamSession, offset: float, ticker: Ticker | None = None) -> None:
+async def drive(
+    websocket: WebSocket,
+    session: StreamSession,
+    offset: float,
+    ticker: Ticker | None = None,
+    alarm: _Alarm | None = None,
+) -> None:
     """Run `session` over an accepted `websocket` until either side closes. Times: time.monotonic() + offset.
 
     The clock is time.monotonic(), not loop.time(): uvloop's loop time is cached per loop iteration at
@@ -125,11 +148,12 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float, tic
     """
     loop = asyncio.get_running_loop()
     clock = time.monotonic
-    alarm = _Alarm()
+    own_watch = alarm is None  # no alarm given: no Streams rings it on writes, so watch the crowd here
+    alarm = alarm if alarm is not None else _Alarm()
     gone = False
 
     def touched(ids: AbstractSet[str] | None) -> None:
-        if session.touched(ids):
+        if session.touched(ids, clock() + offset):
             alarm.ring()
 
     async def receiving() -> None:
@@ -181,7 +205,8 @@ async def drive(websocket: WebSocket, session: StreamSession, offset: float, tic
                 if timer is not None:
                     timer.cancel()
 
-    unwatch = session.crowd.watch(touched)  # a write to a subscribed avatar wakes the sender (push)
+    # A write to a subscribed avatar wakes the sender (push).
+    unwatch = session.crowd.watch(touched) if own_watch else (lambda: None)
     receiver = asyncio.ensure_future(receiving())
     # The sending loop runs as its own task: each tick then resumes only its frames, not the whole ASGI
     # middleware stack this coroutine is called from (awaiting the task forwards a cancellation to it).
@@ -208,6 +233,7 @@ def router(
     table = profiles
     resolve: Resolver = lambda word: lexicon.lookup(word).vad  # noqa: E731
     limits = limits_of(settings)
+    hub.crowd.watch(streams.touched)  # for the app's life: writes wake the sessions they concern (push)
 
     @api.websocket("/v1/stream")
     async def stream(websocket: WebSocket) -> None:
@@ -224,10 +250,12 @@ def router(
                 await websocket.close(CLOSE_POLICY, "unauthorized: the API key is not valid")
                 return
         offset = streams.offset
-        session = StreamSession(hub.crowd, resolve, time.monotonic() + offset, limits, authorize, table)
+        session = StreamSession(
+            hub.crowd, resolve, time.monotonic() + offset, limits, authorize, table, memo=streams.memo
+        )
         streams.open.add(session)
         try:
-            await drive(websocket, session, offset, streams.ticker)
+            await drive(websocket, session, offset, streams.ticker, streams.alarm(session))
         except (WebSocketDisconnect, OSError):
             pass
         except Exception:

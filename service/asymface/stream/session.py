@@ -79,7 +79,7 @@ from .protocol import (
     server_message,
 )
 
-__all__ = ["EARLY_S", "Limits", "StreamSession", "TooManySubscriptions"]
+__all__ = ["EARLY_S", "FaceMemo", "Limits", "StreamSession", "TooManySubscriptions"]
 
 #: Seconds before a deadline at which advance() already serves it: event-loop timers fire to the
 #: millisecond, sometimes just before the time asked, and waking again for the last microseconds wastes CPU.
@@ -112,12 +112,42 @@ class Limits:
     max_pending_replies: int = 64
 
 
+class FaceMemo:
+    """The faces of one tick, shared by the sessions that subscribe to the same avatars (a fan-out).
+
+    Sessions tick on one grid, so every viewer of an avatar computes its face at the same t; the first
+    session of a tick computes it, the others reuse it. Keyed by (t, crowd version, subscription): any
+    write to the crowd changes the version, so a memo never outlives a change. Only subscriptions of at
+    most MAX_IDS shared avatars are memoized (a big one is rarely shared and its key costs a hash of every
+    id); a session with a private "self" never is. Holds the faces of the latest t only: at most one
+    (S <= MAX_IDS, 2, 12) array per distinct subscription of that tick. The arrays are read-only.
+    """
+
+    MAX_IDS = 64
+
+    def __init__(self) -> None:
+        self._t = -math.inf
+        self._faces: dict[tuple[int, tuple[str, ...]], np.ndarray] = {}
+
+    def get(self, t: float, version: int, ids: tuple[str, ...]) -> np.ndarray | None:
+        return self._faces.get((version, ids)) if t == self._t else None
+
+    def put(self, t: float, version: int, ids: tuple[str, ...], fpa: np.ndarray) -> None:
+        if t > self._t:
+            self._t = t
+            self._faces.clear()
+        if t == self._t:
+            fpa.flags.writeable = False
+            self._faces[(version, ids)] = fpa
+
+
 class StreamSession:
     """One client's stream: subscription, encoding, tick grid, the private avatar "self".
 
     authorize(key) -> bool checks a hello's key; None means the session is authorized already (no
     keys configured, or a valid key came in a header). `profiles` are the targets a hello's outputs may name
-    (default: the built-in profiles).
+    (default: the built-in profiles). `memo`, shared by the sessions of one process, shares faces between
+    sessions that compute the same ones at the same t (FaceMemo).
     """
 
     def __init__(
@@ -128,8 +158,11 @@ class StreamSession:
         limits: Limits | None = None,
         authorize: Callable[[str], bool] | None = None,
         profiles: Mapping[str, Profile] | None = None,
+        memo: FaceMemo | None = None,
     ) -> None:
         self.crowd = crowd
+        self._memo = memo
+        self._memo_key: tuple[str, ...] | None = None  # the subscription, when the memo may hold its faces
         self.profiles = builtin_profiles() if profiles is None else profiles
         self.resolve = resolve
         self.limits = limits or Limits()
@@ -153,6 +186,7 @@ class StreamSession:
         self._next = math.floor(now * self.fps) + 1  # index k of the next tick on the grid
         self._due = False  # send a full frame at the next advance
         self._push = False  # send a frame at the next advance: a subscribed avatar changed (see touched)
+        self._push_t: float | None = None  # when the change was noticed, if the driver said
         self._pushed = 0  # the tick before which the last push was sent (one push per tick interval)
         self._pending_skips = 0
         self._last: np.ndarray | None = None  # (S, 24) float32 last sent, for changes_only
@@ -316,16 +350,22 @@ class StreamSession:
         self._last = None
         self._due = self._streaming
         self._pushed = 0
+        shared = self._shared.ids
+        memoized = self._memo is not None and SELF not in self._own and 0 < len(shared) <= FaceMemo.MAX_IDS
+        self._memo_key = tuple(shared) if memoized else None
 
-    def touched(self, ids: AbstractSet[str] | None) -> bool:
-        """Shared avatars changed (`ids`; None: any of them). True when the session now wants advance(): a
-        push frame is due (see the module's readings); the driver calls this from the crowd's watch.
+    def touched(self, ids: AbstractSet[str] | None, now: float | None = None) -> bool:
+        """Shared avatars changed (`ids`; None: any of them), noticed at `now` if given. True when the session
+        now wants advance(): a push frame is due (see the module's readings); the driver calls this from the
+        crowd's watch. The push frame shows the faces at `now` (so every session woken by one write computes
+        the same faces, which FaceMemo shares), or at the time of its advance() without it.
         """
         if not self.push or self._push or self.close is not None or not self._shared.ids or self._pushed == self._next:
             return False
         if ids is not None and self._subscribed.isdisjoint(ids):
             return False
         self._push = True
+        self._push_t = now
         return True
 
     # --- output -------------------------------------------------------------------------------------
@@ -370,6 +410,8 @@ class StreamSession:
                 self._next = k + 1
             elif not self._due:
                 self._pushed = nxt
+                if self._push_t is not None and self._push_t <= t:
+                    t = self._push_t  # no tick passed since the change: the time it was noticed
             self._due = False
         elif now >= t0 + nxt / fps:
             k = math.floor((now - t0) * fps)
@@ -383,6 +425,7 @@ class StreamSession:
         else:
             return out
         self._push = False
+        self._push_t = None
         frame = self._frame(t)
         if frame is not None:
             out.append(frame)
@@ -417,7 +460,7 @@ class StreamSession:
             payload = self._rest_payload
         else:
             views = self._views()
-            _, fpa = evaluate(views, t)
+            fpa = self._faces(views, t)
             n = len(fpa)
             index: np.ndarray | None = None  # None: a full frame
             plan = self.outputs
@@ -468,6 +511,18 @@ class StreamSession:
         self.frames += 1
         self._pending_skips = 0
         return json_frame(seq, t, payload, skipped=skipped)
+
+    def _faces(self, views: list[View], t: float) -> np.ndarray:
+        """(S, 2, 12) FPAs of the subscription at t: evaluate(), or the memo's when another session had them."""
+        key, memo = self._memo_key, self._memo
+        if key is None or memo is None:
+            return evaluate(views, t)[1]
+        version = self.crowd.version
+        fpa = memo.get(t, version, key)
+        if fpa is None:
+            fpa = evaluate(views, t)[1]
+            memo.put(t, version, key, fpa)
+        return fpa
 
     def _weights(self, views: list[View]) -> np.ndarray:
         """(S, 12) FPA weights of the subscription: each avatar's regions and speaking, layered with the hello's."""
