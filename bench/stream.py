@@ -675,7 +675,13 @@ def fanout(quick: bool, judged: str = "on_time") -> dict[str, Any]:
         wait_ready(server.port)
         put(server.port, "bench", {"left": {"keyword": "happy"}, "transition_s": 0})
         out["asymface"] = fanout_search("asymface", server, hello, quick, judged)
+        # The same, with the avatar moving (an hour-long transition): every tick computes a face, once for all
+        # the connections (stream.session.FaceMemo), where the baseline still sends a precomputed frame.
+        put(server.port, "bench", {"left": {"keyword": "sad"}, "transition_s": 3600})
+        out["asymface moving"] = fanout_search("moving", server, hello, quick, judged)
     base, mine = out["baseline"], out["asymface"]
+    moving = out["asymface moving"]
+    out["moving_ratio"] = moving["sustained"] / base["sustained"] if base["sustained"] else float("nan")
     out["ratio"] = mine["sustained"] / base["sustained"] if base["sustained"] else float("nan")
     # The bracket: each search knows its N only to within [sustained, failed_at).
     lo = mine["sustained"] / base["failed_at"] if base["failed_at"] else float("nan")
@@ -702,6 +708,10 @@ def print_fanout(f: dict[str, Any]) -> None:
     )
     cpu = "  ".join(f"n={n}: {r:.2f}x" for n, r in f["cpu_per_frame_ratio"].items()) or "no common N"
     print(f"  => server CPU per frame sent, asymface / baseline at the same N: {cpu} (lower is better)")
+    print(
+        f"  => with the avatar moving: asymface {bracket(f['asymface moving'])}, "
+        f"ratio {f['moving_ratio']:.2f} to the baseline's precomputed frame"
+    )
 
 
 # --- HTTP ----------------------------------------------------------------------------------------------
