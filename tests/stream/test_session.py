@@ -395,3 +395,28 @@ def test_sessions_sharing_a_face_memo_send_what_each_computes_alone_and_a_write_
     (c1,) = frames(alone.advance(deadline))
     np.testing.assert_array_equal(b.fpa, c1.fpa)
     assert not np.array_equal(a.fpa, b.fpa)
+
+
+@pytest.mark.parametrize("encoding", ["binary", "json"])
+def test_a_shared_frame_part_carries_each_sessions_own_header(encoding: str) -> None:
+    c, w = crowd()
+    w.set("a", target("happy"), now=T0 - 1)
+    w.set("a", target("sad", transition_s=10.0), now=T0)
+    memo = FaceMemo()
+    sessions = []
+    for memo_or_none in (memo, memo, None):
+        s = StreamSession(c, resolve, T0, memo=memo_or_none)
+        send(s, T0, type="hello", fps=10, encoding=encoding)
+        send(s, T0, type="subscribe", avatars=["a", "b"])
+        s.advance(T0)
+        sessions.append(s)
+    sessions[1].advance(T0 + 0.1)  # one frame ahead of the others
+    sessions[1].advance(T0 + 0.2)
+    out = [frames(s.advance(T0 + 0.3))[0] for s in sessions]  # the first computes, the second reuses
+    if encoding == "binary":
+        assert [(f.seq, f.skipped, f.t) for f in out] == [(1, 2, T0 + 0.3), (3, 0, T0 + 0.3), (1, 2, T0 + 0.3)]
+        np.testing.assert_array_equal(out[0].fpa, out[2].fpa)
+        np.testing.assert_array_equal(out[1].fpa, out[2].fpa)
+    else:
+        assert [(f["seq"], f["skipped"]) for f in out] == [(1, 2), (3, 0), (1, 2)]
+        assert out[0]["avatars"] == out[1]["avatars"] == out[2]["avatars"]

@@ -128,17 +128,34 @@ class FaceMemo:
     def __init__(self) -> None:
         self._t = -math.inf
         self._faces: dict[tuple[int, tuple[str, ...]], np.ndarray] = {}
+        self._parts: dict[tuple[int, tuple[str, ...], bool], tuple[bytes, int, float]] = {}
 
     def get(self, t: float, version: int, ids: tuple[str, ...]) -> np.ndarray | None:
         return self._faces.get((version, ids)) if t == self._t else None
 
     def put(self, t: float, version: int, ids: tuple[str, ...], fpa: np.ndarray) -> None:
+        if self._at(t):
+            fpa.flags.writeable = False
+            self._faces[(version, ids)] = fpa
+
+    def part(self, t: float, version: int, ids: tuple[str, ...], binary: bool) -> tuple[bytes, int, float] | None:
+        """A full frame's encoded avatars (binary records or the JSON `avatars` object), their count, and
+        the time from which they rest: what a session without outputs or changes_only sends after its header."""
+        return self._parts.get((version, ids, binary)) if t == self._t else None
+
+    def put_part(
+        self, t: float, version: int, ids: tuple[str, ...], binary: bool, part: tuple[bytes, int, float]
+    ) -> None:
+        if self._at(t):
+            self._parts[(version, ids, binary)] = part
+
+    def _at(self, t: float) -> bool:
+        """Make t the memo's tick if it is newer (dropping the older tick's entries); True if t is the tick."""
         if t > self._t:
             self._t = t
             self._faces.clear()
-        if t == self._t:
-            fpa.flags.writeable = False
-            self._faces[(version, ids)] = fpa
+            self._parts.clear()
+        return t == self._t
 
 
 class StreamSession:
@@ -459,6 +476,25 @@ class StreamSession:
             # The faces are those of the last computed frame: reuse its encoded avatars (only the header moves).
             payload = self._rest_payload
         else:
+            memo = self._memo if not self.changes_only and self.outputs is None else None
+            shared = self._memo_key if memo is not None else None
+            part = memo.part(t, self.crowd.version, shared, binary) if memo is not None and shared is not None else None
+            if part is not None:
+                # Another session sent these avatars at this t: only the header is this session's.
+                payload, count, rest_from = part
+                if t >= rest_from:
+                    self._rest_key, self._rest_from, self._rest_payload = key, rest_from, payload
+                    self._rest_count = count if binary else -1
+                else:
+                    self._rest_key = None
+                self.frames = seq + 1
+                self._pending_skips = 0
+                if binary:
+                    header = _pack_header(
+                        MAGIC, VERSION, 0, seq & 0xFFFFFFFF, t, count, FLOATS_PER_AVATAR, min(skipped, 0xFFFF)
+                    )
+                    return header + payload
+                return json_frame(seq, t, payload, skipped=skipped)
             views = self._views()
             fpa = self._faces(views, t)
             n = len(fpa)
@@ -496,6 +532,8 @@ class StreamSession:
                 if full is None or full.count != n:
                     full = self._full = FullFrames(n)
                 frame = full.frame(seq, t, fpa, skipped=skipped)
+                if memo is not None and shared is not None:
+                    memo.put_part(t, self.crowd.version, shared, True, (frame[HEADER.size :], n, rest_from))
                 if t >= rest_from:
                     self._rest_key, self._rest_from, self._rest_payload = key, rest_from, frame[HEADER.size :]
                     self._rest_count = n
@@ -503,6 +541,8 @@ class StreamSession:
                     self._rest_key = None
                 return frame
             payload = json_avatars(self.avatars, fpa, None if plan is None else plan.render(fpa, weights))
+            if memo is not None and shared is not None:
+                memo.put_part(t, self.crowd.version, shared, False, (payload, n, rest_from))
             if t >= rest_from:
                 self._rest_key, self._rest_from, self._rest_payload = key, rest_from, payload
                 self._rest_count = -1
