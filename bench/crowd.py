@@ -15,7 +15,10 @@ ticks run at advancing t on the 60 Hz grid. Per tick and state:
   frame) plus the `ended` check: the real per-tick path of a session.
 Each is the median and p99 of wall-clock ms over the ticks, with the median's share of the 16.7 ms
 budget; `cpu` is the process CPU ms per tick of the tick loop, which exceeds the wall time when
-threads (OpenBLAS) work in parallel.
+threads (OpenBLAS) work in parallel. For "flows", two more rows, each over --writes samples (cpu: their mean):
+- subscribe: the first tick of a new session subscribed to every avatar (its rows and FlowBank made then);
+- write: the first tick after one avatar's flow is replaced (a new state, as a PUT .../flow applies),
+  which updates the session's FlowBank; compare with the flows tick.
 """
 
 from __future__ import annotations
@@ -99,8 +102,9 @@ def p99(ms: list[float]) -> float:
     return sorted(ms)[min(len(ms) - 1, int(0.99 * len(ms)))]
 
 
-def measure(kind: str, n: int, ticks: int) -> dict[str, tuple[list[float], float]]:
-    """{part: (wall ms per tick, cpu ms per tick)} for evaluate, encode and the session's tick."""
+def measure(kind: str, n: int, ticks: int, writes: int = 30) -> dict[str, tuple[list[float], float]]:
+    """{part: (wall ms per tick, cpu ms per tick)} for evaluate, encode and the session's tick (and, for
+    flows, the first-subscribe tick and the tick after a flow write)."""
     crowd, ids = populate(n, kind)
     session = session_over(crowd, ids)
     views = session._views()  # the session's own views: the same row and flow-bank caches as its ticks use
@@ -112,7 +116,47 @@ def measure(kind: str, n: int, ticks: int) -> dict[str, tuple[list[float], float
         "tick": timed(ticks, session.advance),
     }
     assert session.skipped == 0, "the tick loop must land on the grid"
+    if kind == "flows":
+        parts.update(flow_writes(crowd, ids, session, writes))
     return parts
+
+
+def flow_writes(
+    crowd: Crowd, ids: list[str], session: StreamSession, writes: int
+) -> dict[str, tuple[list[float], float]]:
+    """The first tick of a new subscription, and the first tick after a one-avatar flow write, `writes` times."""
+    first = []
+    for _ in range(max(1, writes // 10)):  # each new session builds its bank: ~0.1-0.3 s, so fewer of them
+        fresh = StreamSession(crowd, _no_keywords, now=T0)
+        fresh.receive('{"type":"hello","fps":60,"encoding":"binary"}', T0)
+        fresh.receive('{"type":"subscribe","avatars":[' + ",".join(f'"{i}"' for i in ids) + "]}", T0)
+        start = time.perf_counter()
+        assert fresh.advance(T0)
+        first.append((time.perf_counter() - start) * 1e3)
+    rng = np.random.default_rng(2)
+    after = []
+    cpu0 = time.process_time()
+    tick = 10 * FPS  # past the ticks timed above; every t below is on the 60 Hz grid
+    for k in range(writes):
+        avatar_id = ids[int(rng.integers(len(ids)))]
+        old = crowd.get(avatar_id)
+        assert old is not None and old.flow is not None
+        v = rng.uniform(-1, 1, 3).round(3).tolist()
+        flow = parse_flow(
+            {"left": [{"t": 0, "emotion": {"vad": v}}, {"t": 1 + k % 5, "emotion": {"vad": v[::-1]}}], "loop": True},
+            _no_keywords,
+        )
+        state = crowd.playback(
+            avatar_id, flow, T0 + tick / FPS, 3600, transition_s=0, ease=1, bias_valence_weight=0.25, symmetric_mix=0
+        )
+        crowd.upsert([AvatarState(**{**state.__dict__, "rev": old.rev + 1})])
+        start = time.perf_counter()
+        assert session.advance(T0 + (tick + 1) / FPS), "a frame is due on every tick"
+        after.append((time.perf_counter() - start) * 1e3)
+        session.advance(T0 + (tick + 2) / FPS)  # a normal tick between writes
+        tick += 2
+    cpu = (time.process_time() - cpu0) * 1e3 / writes
+    return {"subscribe": (first, float("nan")), "write": (after, cpu)}
 
 
 def main() -> None:
@@ -120,11 +164,12 @@ def main() -> None:
     parser.add_argument("--avatars", type=int, default=20_000)
     parser.add_argument("--ticks", type=int, default=300, help="ticks timed per state and part")
     parser.add_argument("--states", nargs="+", choices=STATES, default=list(STATES))
+    parser.add_argument("--writes", type=int, default=30, help="flow writes timed (flows state)")
     args = parser.parse_args()
     print(f"{args.avatars:,} avatars, {args.ticks} ticks per row, budget {BUDGET_MS:.1f} ms per tick")
     print(f"{'state':8} {'part':9} {'median ms':>10} {'p99 ms':>8} {'budget':>7} {'cpu ms':>7}")
     for kind in args.states:
-        for part, (ms, cpu) in measure(kind, args.avatars, args.ticks).items():
+        for part, (ms, cpu) in measure(kind, args.avatars, args.ticks, args.writes).items():
             median = statistics.median(ms)
             print(f"{kind:8} {part:9} {median:10.2f} {p99(ms):8.2f} {median / BUDGET_MS:7.1%} {cpu:7.2f}", flush=True)
 

@@ -365,6 +365,49 @@ def test_bank_takes_per_avatar_times() -> None:
     np.testing.assert_array_equal(FlowBank(flows).duration, [f.duration for f in flows])
 
 
+def _same_samples(a: FlowBank, b: FlowBank, times: np.ndarray) -> None:
+    got, want = a.sample(times), b.sample(times)
+    for x, y in ((got.vad, want.vad), (got.bias, want.bias), (got.inter_face, want.inter_face)):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    ("keep", "new"),
+    [
+        ([0, 1, -1, 3], [2]),  # one flow replaced
+        ([0, 1, 2, 3, -1], [0]),  # one added
+        ([0, 2, 3], []),  # one removed
+        ([3, 2, 1, 0], []),  # reordered
+        ([-1, -1], [3, 1]),  # nothing kept
+        ([1, 3], []),  # a subset
+    ],
+    ids=["replace", "add", "remove", "reorder", "fresh", "subset"],
+)
+def test_updated_bank_samples_as_a_bank_built_from_scratch(keep: list[int], new: list[int]) -> None:
+    flows = _mixed_flows()
+    extra = iter([flow([key(0.0, A, "cubic"), key(0.5, B), key(9.0, A)], loop=True), *(flows[i] for i in new)])
+    bank = FlowBank(flows)
+    wanted = [flows[k] if k >= 0 else next(extra) for k in keep]
+    updated = bank.update(wanted, np.array(keep))
+    assert updated.flows == tuple(wanted)
+    times = np.random.default_rng(3).uniform(-1.0, 25.0, size=(40, len(wanted)))
+    _same_samples(updated, FlowBank(wanted), times)
+    for n, f in enumerate(wanted):
+        np.testing.assert_array_equal(updated.sample(times).vad[:, n], f.sample(times[:, n]).vad)
+    _same_samples(bank, FlowBank(flows), times[:, :1].repeat(len(flows), axis=1))  # the old bank is unchanged
+
+
+@pytest.mark.parametrize(
+    ("source", "message"),
+    [([0, 0, 1, 2], "more than once"), ([0, 1, 2, 4], "must be -1 or a column < 4"), ([0, 1], "must be (4,)")],
+    ids=["twice", "out-of-range", "shape"],
+)
+def test_bank_update_rejects_a_bad_source(source: list[int], message: str) -> None:
+    flows = _mixed_flows()
+    with pytest.raises(InvalidParameter, match=re.escape(message)):
+        FlowBank(flows).update(flows, np.array(source))
+
+
 def test_bank_rejects_times_of_the_wrong_shape() -> None:
     with pytest.raises(InvalidParameter, match=re.escape("must have shape (T,) or (T, 4)")):
         FlowBank(_mixed_flows()).sample(np.zeros((3, 5)))

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from asymface.core.flows import render
+from asymface.core.flows import Flow, render
 from asymface.stream import pose as pose_module
 from asymface.stream.crowd import Crowd, TooManyAvatars, View, check_avatar_id, evaluate
 from asymface.stream.pose import faces
@@ -188,6 +188,39 @@ def test_a_view_samples_many_flows_with_one_bank() -> None:
     _, fpa = evaluate([View(c, ids)], 0.3)
     for i, f in enumerate(flows):
         np.testing.assert_allclose(fpa[i + 1], render(f.sample(np.array([0.3])), BETA)[1][0], atol=1e-12)
+
+
+def test_a_view_after_flow_writes_shows_what_a_new_view_shows() -> None:
+    c, w = crowd()
+
+    def wave(x: float, end: float = 1.0, ease: str = "linear") -> Flow:
+        return flow(
+            {
+                "left": [
+                    {"t": 0, "emotion": {"vad": [x, 0, 0]}, "ease": ease},
+                    {"t": end, "emotion": {"vad": [0, x, 0]}},
+                ],
+                "bias": [{"t": 0, "value": 0.0}, {"t": 2, "value": x / 2}],
+                "loop": True,
+            }
+        )
+
+    for i in range(6):
+        w.play(f"f{i}", wave(i / 6), now=0.0)
+    w.set("still", target("happy", transition_s=0.0), now=0.0)
+    ids = ["still", *[f"f{i}" for i in range(6)], "later", "f2"]
+    view = View(c, ids)
+    evaluate([view], 0.4)
+    w.play("f1", wave(-0.5, end=3.0, ease="cubic"), now=0.5)  # replaced: more keys' time, a cubic ease
+    w.play("later", wave(0.9), now=0.5)  # added where the view had no flow
+    w.set("f4", target("sad", transition_s=0.0), now=0.5)  # stopped
+    c.remove("f0")  # dropped: the last row moves into its place
+    w.set("other", target("sad", transition_s=0.0), now=0.5)  # a new row elsewhere
+    for t in (0.7, 1.9, 4.25):
+        got, fresh = evaluate([view], t), evaluate([View(c, ids)], t)
+        np.testing.assert_array_equal(got[0], fresh[0])
+        np.testing.assert_array_equal(got[1], fresh[1])
+    assert c.get("f1") is not None and view._bank is not None and c.get("f1").flow in view._bank.flows
 
 
 @pytest.mark.parametrize("bad", ["", "a" * 65, "a/b", "a b", "é", 7, None])

@@ -49,6 +49,7 @@ import numbers
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from operator import attrgetter
 from typing import Any, Literal
 
 import numpy as np
@@ -187,6 +188,11 @@ class Flow:
 
     @cached_property
     def _packed(self) -> _Packed:
+        # Cache: this flow's sampling tables (a one-flow _Packed), built at its first sample or bank and never
+        # invalidated (a Flow never changes); it lives as long as the flow. Every FlowBank holding the flow is
+        # joined from it, so a bank of many flows packs each flow once, not once per bank. Memory: about
+        # 40 small arrays (~5 KB) plus 8 (19 with a cubic ease) float64 per slot, K + 1 slots per track of K >= 2
+        # keys: a two-key flow is ~6 KB, next to the ~3 KB of its tracks.
         return _Packed.build([self])
 
     def sample(self, times: object) -> FlowSample:
@@ -203,11 +209,50 @@ class FlowBank:
 
     The tracks are packed into padded per-segment tables (_Rows: VAD tracks and scalar tracks apart, one-key
     tracks computed once); each row is searched only within its own keys, so padding never shows in a sample.
+
+    A bank is joined from its flows' own cached tables (Flow._packed), a few concatenations and one gather
+    per table rather than a pass over the keys of every flow, and `update` makes the bank of a changed
+    list of flows from this one's tables plus those of the new flows only: a crowd's stream replaces one
+    avatar's flow in a bank of 20,000 at the cost of a copy of the tables (a few ms), not of a new packing
+    (a side cache in the view, keyed by flow, was the alternative; the tables already sit with each flow).
+    Every sample is bit-identical to that of a bank packed from scratch, and to each Flow.sample.
     """
 
     def __init__(self, flows: Sequence[Flow]) -> None:
         self.flows: tuple[Flow, ...] = tuple(flows)
-        self._packed = _Packed.build(self.flows)
+        if not self.flows:
+            self._packed = _Packed.build(())
+        else:
+            self._packed = _Packed.join([flow._packed for flow in self.flows], np.arange(len(self.flows)))
+
+    def update(self, flows: Sequence[Flow], source: object) -> FlowBank:
+        """The bank of `flows` (N'), reusing this bank's tables: source (N',) ints, for each flow the column
+        of this bank that holds that same flow (flows[n] is self.flows[source[n]]), or -1 for a flow new to it.
+
+        Each column of this bank serves at most once; the caller vouches for the identity (it is not checked:
+        that would be a pass over every flow). This bank is left as it was.
+        """
+        src = np.asarray(source)
+        n = len(self.flows)
+        if src.shape != (len(flows),) or not np.issubdtype(src.dtype, np.integer):
+            raise InvalidParameter("source", src.shape, f"must be ({len(flows)},) integers")
+        if src.size and (src.min() < -1 or src.max() >= n):
+            raise InvalidParameter(
+                "source", int(src.min() if src.min() < -1 else src.max()), f"must be -1 or a column < {n}"
+            )
+        old = src[src >= 0]
+        if old.size and np.bincount(old, minlength=n).max() > 1:
+            raise InvalidParameter("source", int(np.bincount(old).argmax()), "names a column more than once")
+        fresh = np.flatnonzero(src < 0)
+        if not len(flows) or (n and fresh.size == len(flows)):
+            return FlowBank(flows)
+        columns = src.astype(np.intp)
+        columns[fresh] = n + np.arange(fresh.size)
+        bank = FlowBank.__new__(FlowBank)
+        bank.flows = tuple(flows)
+        parts = [self._packed, *(bank.flows[i]._packed for i in fresh.tolist())]
+        bank._packed = _Packed.join(parts, columns)
+        return bank
 
     def __len__(self) -> int:
         return len(self.flows)
@@ -265,9 +310,10 @@ class _Rows:
     left, right; C = 3) or the scalar ones (G = 2: bias, inter_face; C = 1), row g * N + n for track g of
     flow n. A sample is written as (G, C, T, N): G * C runs of N values, what stream.pose.faces reads.
 
-    Cached per bank (built once with it, never changed): everything a sample needs per segment. A live row
-    (two keys or more) of K keys has K + 1 slots; slot s, the number of keys <= t, is the hold of the first
-    key for s = 0, the segment from key s - 1 to key s for 0 < s < K, the hold of the last key for s = K.
+    Cached per flow and per bank (made once with either, never changed): everything a sample needs per
+    segment. A live row (two keys or more) of K keys has K + 1 slots; slot s, the number of keys <= t, is
+    the hold of the first key for s = 0, the segment from key s - 1 to key s for 0 < s < K, the hold of the
+    last key for s = K.
     Per slot (flattened, live row l slot s at l * (M + 1) + s, M the largest K): its start time (+inf for
     a hold, so that u clips to 0), length h (1 for a hold), ease code (of the key that starts it; a hold's
     is the held key's), p0 and p1 - p0, and for the cubic ease p1, both chords and h / span at both ends:
@@ -376,6 +422,104 @@ class _Rows:
             ratio1=cubic[4],
         )
 
+    @classmethod
+    def join(cls, parts: Sequence[_Rows], columns: np.ndarray) -> _Rows:
+        """The rows of the flows `columns` (N',) picks from the parts' flows laid end to end (part p's flow n is
+        column offset_p + n), each picked at most once; no per-part numpy call (one concatenation per table).
+
+        Each live row's slots are gathered from its part's tables, padded with the row's last slot (the hold of
+        its last key, which is what `build` writes past a row's keys) and its times with +inf: the tables, and
+        so the samples, of `build` over the same tracks. A part without cubic tables (no cubic slot) gives its
+        rows zero ones, which a sample reads only in np.where's unused branch (finite, so no warning).
+        """
+        g, c = parts[0].groups, parts[0].columns
+        n = len(columns)
+        if len(parts) == 1 and n == parts[0].const.shape[3] and (columns == np.arange(n)).all():
+            return parts[0]  # the whole of one part, in its order: the part itself (read-only, so shared)
+        # One pass over the parts (a bank's parts are 20,000 flows' packs spread over memory: each pass over
+        # them costs cache misses, not arithmetic), then whole-array work only.
+        fields = ("const", "counts", "live_flow", "live_group", "times", "ease", "start", "length", "p0", "dp")
+        each = list(map(attrgetter(*fields), parts))
+        got = {name: [e[i] for e in each] for i, name in enumerate(fields)}
+        width = np.array([a.shape[3] for a in got["const"]], dtype=np.intp)  # flows per part
+        rows_p = np.array([len(a) for a in got["counts"]], dtype=np.intp)  # live rows per part
+        flat_p = np.array([len(a) for a in got["start"]], dtype=np.intp)
+        slots_of = flat_p // np.maximum(rows_p, 1)  # M_p + 1 (any for a part without live rows)
+        slots_r = np.repeat(slots_of, rows_p)  # (R,) per live row of every part
+        slot_off = np.cumsum(slots_r) - slots_r
+        col_off = np.cumsum(width) - width
+        col_x = np.concatenate(got["live_flow"]) + np.repeat(col_off, rows_p)
+        group = np.concatenate(got["live_group"])
+        counts_r = np.concatenate(got["counts"])
+        const = np.concatenate(got["const"], axis=3).take(columns, axis=3)
+        inv = np.full(int(width.sum()), -1, dtype=np.intp)
+        inv[columns] = np.arange(n)
+        final = inv[col_x]
+        kept = np.flatnonzero(final >= 0)
+        at = np.full(g * n, -1, dtype=np.intp)  # final row -> its source live row (rows are unique: no sort)
+        at[group[kept] * n + final[kept]] = kept
+        live = np.flatnonzero(at >= 0)
+        src = at[live]
+        rows = len(live)
+        if not rows:
+            return cls(g, c, _frozen(np.ascontiguousarray(const)), _NO_ROWS, _NO_ROWS, _NO_ROWS, *_no_tables(c))
+        counts = counts_r[src]
+        m = int(counts.max())
+        slots = m + 1
+        idx = slot_off[src][:, None] + np.minimum(np.arange(slots), counts[:, None])  # (L, M + 1)
+        key_w = slots_r[src] - 1  # M_p of each row's part: its times' width
+        key = np.minimum(np.arange(m), key_w[:, None] - 1)
+        times = np.concatenate([a.ravel() for a in got["times"]])
+        times = times.take((slot_off - np.arange(len(slots_r)))[src][:, None] + key)
+        times[np.arange(m) >= counts[:, None]] = np.inf
+        ease = np.concatenate(got["ease"]).take(idx)
+        seen = np.bincount(ease.ravel().astype(np.intp), minlength=len(EASES))
+        eases = frozenset(np.flatnonzero(seen).tolist())
+        flat = idx.reshape(-1)
+
+        def cat(name: str) -> np.ndarray:  # a (C, X) or (X,) table of every part, gathered at the final slots
+            whole = np.concatenate(got[name], axis=-1)
+            return _frozen(np.ascontiguousarray(whole.take(flat, axis=-1)))
+
+        if _CUBIC not in eases:
+            cubic = _no_tables(c)[-5:]
+        else:
+            has = np.array([p.p1.shape[1] > 0 for p in parts])
+            lacking = np.where(has, 0, flat_p)
+            shift = np.repeat(np.cumsum(lacking) - lacking, rows_p)  # slots of earlier parts without tables
+            zero = int(flat_p[has].sum())  # a zero slot appended past the tables
+            cidx = np.where(np.repeat(has, rows_p)[src][:, None], idx - shift[src][:, None], zero).reshape(-1)
+            with_tables = [p for p in parts if p.p1.shape[1] > 0]
+
+            def cubic_table(name: str) -> np.ndarray:
+                pieces = [getattr(p, name) for p in with_tables]
+                pieces.append(np.zeros((c, 1) if pieces[0].ndim == 2 else 1))
+                return _frozen(np.ascontiguousarray(np.concatenate(pieces, axis=-1).take(cidx, axis=-1)))
+
+            cubic = tuple(cubic_table(name) for name in ("p1", "chord0", "chord1", "ratio0", "ratio1"))
+        return cls(
+            groups=g,
+            columns=c,
+            const=_frozen(np.ascontiguousarray(const)),
+            live=None if rows == g * n else _frozen(live),
+            live_group=_frozen(live // max(n, 1)),
+            live_flow=_frozen(live % max(n, 1)),
+            times=_frozen(times),
+            counts=_frozen(counts),
+            base=_frozen(np.arange(rows) * slots),
+            start=cat("start"),
+            length=cat("length"),
+            ease=_frozen(ease.reshape(-1)),
+            eases=eases,
+            p0=cat("p0"),
+            dp=cat("dp"),
+            p1=cubic[0],
+            chord0=cubic[1],
+            chord1=cubic[2],
+            ratio0=cubic[3],
+            ratio1=cubic[4],
+        )
+
     def sample(self, t: np.ndarray, locate: Locate, out: np.ndarray) -> None:
         """Write the values at t (T, N) seconds (wrapped, finite), unclipped, into out (G, C, T, N)."""
         g, n = self.groups, t.shape[1]
@@ -474,7 +618,8 @@ def _no_tables(columns: int) -> tuple[Any, ...]:
 class _Packed:
     """N flows for sampling: their VAD tracks and their scalar tracks as two row groups (_Rows).
 
-    Built once per FlowBank (and per Flow), read-only: a bank is rebuilt, never updated, when its flows change.
+    Read-only once made: `build` packs one flow from its keys (Flow._packed), `join` gathers many from packs
+    already made (a FlowBank from its flows' packs, FlowBank.update from the old bank's and the new flows').
     """
 
     vad: _Rows  # left, right: C = 3
@@ -482,6 +627,20 @@ class _Packed:
     duration: np.ndarray  # (N,) float64
     wrap: np.ndarray  # (N,) bool: the flows that loop (with a duration > 0)
     period: np.ndarray  # (N,) float64: the duration where wrap, else 1
+
+    @classmethod
+    def join(cls, parts: Sequence[_Packed], columns: np.ndarray) -> _Packed:
+        """The flows `columns` (N',) intp picks, each at most once, from the parts' flows end to end (_Rows.join)."""
+        if len(parts) == 1 and len(columns) == len(parts[0].duration) and (columns == np.arange(len(columns))).all():
+            return parts[0]
+
+        each = list(map(attrgetter("vad", "scalar", "duration", "wrap", "period"), parts))
+        vad, scalar, duration, wrap, period = ([e[i] for e in each] for i in range(5))
+        return cls(
+            _Rows.join(vad, columns),
+            _Rows.join(scalar, columns),
+            *(_frozen(np.concatenate(a).take(columns)) for a in (duration, wrap, period)),
+        )
 
     @classmethod
     def build(cls, flows: Sequence[Flow]) -> _Packed:

@@ -17,9 +17,13 @@ Readings made here:
   stream.pose.faces call, which is one asymmetry.compose call.
 - Speed of a tick: the crowd stores origin and target column-major and View.poses returns its poses so
   (see stream.pose.faces), blended in place in its own copy of the targets; a view keeps,
-  with its FlowBank, its flow avatars' start times; both are rebuilt when `flows_generation` or
-  `generation` changes, which every write that starts, replaces or stops a flow does. A view whose every
-  requested avatar plays a flow copies the bank's sample as it is, without gathering by position.
+  with its FlowBank, its flow avatars' start times and flow serials; when `flows_generation` or
+  `generation` changes (every write that starts, replaces or stops a flow does) it compares the serials
+  (`flow_serial`, one number per applied flow state) position by position and updates its bank with
+  FlowBank.update, packing only the flows that changed: one avatar's new flow in a view of 20,000 costs a
+  copy of the bank's tables (~8 ms), not a new bank (~0.3 s, about 20 missed ticks at 60 Hz, on every
+  session subscribed to it). A view whose every requested avatar plays a flow copies the bank's sample as
+  it is, without gathering by position.
 - Writes carry a revision; a crowd applies a state only when its rev is newer than the one it holds
   (and a removal only when not older), so replicas fed the same writes in any order converge.
 - Layering: each state carries the avatar's region weights and speaking flag (they scale its retargeting
@@ -142,7 +146,8 @@ class Crowd:
     """Avatars in struct-of-arrays form, row 0 the neutral sentinel. Not thread-safe; one event loop owns it.
 
     `generation` changes whenever ids gain, lose or change rows (views re-resolve their rows then);
-    `flows_generation` whenever a flow starts or stops anywhere (views rebuild their FlowBank then);
+    `flows_generation` whenever a flow starts or stops anywhere (views update their FlowBank then, from
+    `flow_serial`: per row, a number no other applied flow state had, 0 for no flow);
     `version` with every change at all (a session whose avatars all rest reuses its last frame until then).
     """
 
@@ -153,6 +158,7 @@ class Crowd:
         self.flows_generation = 0
         self.version = 0  # changes with every applied write, removal or replacement
         self.flow_count = 0
+        self._serials = 0  # the last flow serial given; never reset (replace keeps it), so serials never repeat
         self._watchers: set[Watcher] = set()
         self._allocate(max(capacity, 2))
 
@@ -169,6 +175,7 @@ class Crowd:
         self.flow_end = np.full(capacity, math.inf)
         self.expires = np.full(capacity, math.inf)
         self.has_flow = np.zeros(capacity, dtype=bool)
+        self.flow_serial = np.zeros(capacity, dtype=np.int64)
         self.regions = np.ones((capacity, len(DEFAULT_REGIONS)))
         self.speaking = np.zeros(capacity, dtype=bool)
         self.rest_vad = np.zeros((capacity, 2, 3))
@@ -329,6 +336,9 @@ class Crowd:
             self.flow_end[row] = state.flow_end
             self.expires[row] = state.expires
             self.has_flow[row] = state.flow is not None
+            if state.flow is not None:
+                self._serials += 1
+            self.flow_serial[row] = self._serials if state.flow is not None else 0
             self.regions[row] = state.regions
             self.speaking[row] = state.speaking
             self.flow_count += state.flow is not None
@@ -409,6 +419,7 @@ class Crowd:
             "flow_end",
             "expires",
             "has_flow",
+            "flow_serial",
             "speaking",
         ):
             old = getattr(self, name)
@@ -449,6 +460,7 @@ class Crowd:
                 self.flow_end,
                 self.expires,
                 self.has_flow,
+                self.flow_serial,
                 self.regions,
                 self.speaking,
                 self.rest_vad,
@@ -492,8 +504,11 @@ class View:
         self._slice: slice | None = None
         self._bank_key: tuple[int, int] = (-1, -1)
         self._bank: FlowBank | None = None
-        self._flow_at = np.zeros(0, dtype=np.intp)  # positions (in the view) of its flow rows
-        self._flow_start = np.zeros(0)  # their states' start times
+        # Cache, with _bank: positions (in the view) of its flow rows, their flow serials and start times (one
+        # per bank column, 16 bytes each); checked when the crowd's (generation, flows_generation) changes.
+        self._flow_at = np.zeros(0, dtype=np.intp)
+        self._flow_serial = np.zeros(0, dtype=np.int64)
+        self._flow_start = np.zeros(0)
 
     @property
     def ids(self) -> list[str]:
@@ -506,6 +521,7 @@ class View:
         self._ids = list(ids)
         self._generation = -1
         self._bank_key = (-1, -1)
+        self._bank = None  # positions change meaning with the ids: nothing of the old bank can serve
 
     @property
     def rows(self) -> np.ndarray:
@@ -562,11 +578,7 @@ class View:
         rows = self.rows
         key = (c.generation, c.flows_generation)
         if key != self._bank_key:
-            self._flow_at = np.flatnonzero(c.has_flow[rows])
-            flows = [c.flow_of(int(rows[p])) for p in self._flow_at]
-            self._bank = FlowBank(flows) if flows else None
-            # A flow's start changes only with a write of its avatar, which changes flows_generation.
-            self._flow_start = c.start[rows[self._flow_at]]
+            self._update_bank(rows)
             self._bank_key = key
         if self._bank is None:
             return
@@ -594,6 +606,32 @@ class View:
         d[:, 6] = s.inter_face[0, k]
         d[:, 7] = s.bias[0, k]
         dest[hit] = d
+
+    def _update_bank(self, rows: np.ndarray) -> None:
+        """Bring the bank to the crowd's flows at `rows`, reusing the columns whose (position, serial) held."""
+        c = self.crowd
+        at = np.flatnonzero(c.has_flow[rows])
+        serial = c.flow_serial[rows[at]]
+        bank = self._bank
+        if bank is None or not at.size:
+            self._bank = FlowBank([c.flow_of(int(rows[p])) for p in at.tolist()]) if at.size else None
+        elif not np.array_equal(at, self._flow_at) or not np.array_equal(serial, self._flow_serial):
+            # Column of each flow position in the old bank, kept where the same flow state sits there still.
+            col = np.minimum(np.searchsorted(self._flow_at, at), self._flow_at.size - 1)
+            source = np.where((self._flow_at[col] == at) & (self._flow_serial[col] == serial), col, -1)
+            fresh = np.flatnonzero(source < 0)
+            if at.size == self._flow_at.size and (source[source >= 0] == np.flatnonzero(source >= 0)).all():
+                flows = list(bank.flows)  # same columns: a C-level copy, then the few new ones
+            else:
+                old = np.empty(len(bank.flows) + 1, dtype=object)
+                old[:-1] = bank.flows
+                flows = old.take(source).tolist()  # -1 takes the trailing None, replaced below
+            for i in fresh.tolist():
+                flows[i] = c.flow_of(int(rows[at[i]]))
+            self._bank = bank.update(flows, source)
+        self._flow_at, self._flow_serial = at, serial
+        # A flow's start changes only with a write of its avatar, which gives it a new serial.
+        self._flow_start = c.start[rows[at]]
 
 
 def evaluate(views: Sequence[View], t: float) -> tuple[np.ndarray, np.ndarray]:
