@@ -228,3 +228,44 @@ def test_server_messages_follow_their_wire_models(client: TestClient) -> None:
         while seen != {"ready", "subscribed", "frame", "pong", "error", "ended"}:
             text = ws.receive_text()
             seen.add(SERVER.validate_json(text).type)
+
+
+def test_a_write_asks_only_the_sessions_subscribed_to_its_avatars() -> None:
+    from asymface.api.stream import Streams
+    from asymface.stream.session import StreamSession
+
+    from ..stream.helpers import crowd, resolve, target
+
+    asked: list[str] = []
+
+    class Asked(StreamSession):
+        name = ""
+
+        def touched(self, ids: Any, now: float | None = None) -> bool:
+            asked.append(self.name)
+            return super().touched(ids, now)
+
+    c, w = crowd()
+    streams = Streams()
+    c.watch(streams.touched)
+    sessions = {}
+    for name, ids in (("ab", ["a", "b"]), ("b", ["b"]), ("c", ["c"])):
+        s = Asked(c, resolve, 1000.0)
+        s.name = name
+        streams.alarm(s)
+        for message in ({"type": "hello", "encoding": "binary"}, {"type": "subscribe", "avatars": ids}):
+            s.receive(orjson.dumps(message).decode(), 1000.0)
+            streams.reindex(s)
+        sessions[name] = s
+    w.set("a", target("happy"), now=1000.0)
+    assert asked == ["ab"]
+    asked.clear()
+    w.set("b", target("sad"), now=1000.0)
+    assert sorted(asked) == ["ab", "b"]
+    sessions["b"].receive(orjson.dumps({"type": "unsubscribe", "avatars": ["b"]}).decode(), 1000.0)
+    streams.reindex(sessions["b"])
+    streams.closed(sessions["ab"])
+    asked.clear()
+    w.set("b", target("angry"), now=1000.0)
+    w.set("c", target("angry"), now=1000.0)
+    assert asked == ["c"]

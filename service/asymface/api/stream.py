@@ -12,7 +12,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from collections.abc import Set as AbstractSet
 
 from fastapi import APIRouter, WebSocket
@@ -41,6 +41,9 @@ class Streams:
         self.memo = FaceMemo()
         self.open: set[StreamSession] = set()
         self._alarms: dict[StreamSession, _Alarm] = {}  # the sessions a write may wake (see touched)
+        # Who subscribes to what, so that a write asks only its avatars' sessions (see reindex).
+        self._by_avatar: dict[str, set[StreamSession]] = {}
+        self._indexed: dict[StreamSession, tuple[int, frozenset[str]]] = {}
         self._frames = 0
         self._skipped = 0
 
@@ -49,13 +52,46 @@ class Streams:
         if not self._alarms:
             return
         now = time.monotonic() + self.offset
-        for session, alarm in self._alarms.items():
-            if session.touched(ids, now):
+        if ids is None or len(ids) >= len(self._alarms):
+            concerned: Iterable[StreamSession] = tuple(self._alarms)  # asking everyone is as cheap
+        else:
+            found: set[StreamSession] = set()
+            for avatar_id in ids:
+                found.update(self._by_avatar.get(avatar_id, ()))
+            concerned = found
+        for session in concerned:
+            alarm = self._alarms.get(session)
+            if alarm is not None and session.touched(ids, now):
                 alarm.ring()
+
+    def reindex(self, session: StreamSession) -> None:
+        """After a message: file `session` under the avatars it subscribes to now, if that changed. A write
+        then costs one lookup per avatar written and one call per session subscribed to it, however many
+        sessions are open (2,000 sessions x 5,000 PUTs a second would otherwise be 10 million calls)."""
+        epoch = session.epoch
+        old = self._indexed.get(session)
+        if old is not None and old[0] == epoch:
+            return
+        before = old[1] if old is not None else frozenset()
+        now = frozenset(session.subscribed)
+        self._unfile(session, before - now)
+        for avatar_id in now - before:
+            self._by_avatar.setdefault(avatar_id, set()).add(session)
+        self._indexed[session] = (epoch, now)
+
+    def _unfile(self, session: StreamSession, ids: Iterable[str]) -> None:
+        for avatar_id in ids:
+            sessions = self._by_avatar.get(avatar_id)
+            if sessions is not None:
+                sessions.discard(session)
+                if not sessions:
+                    del self._by_avatar[avatar_id]
 
     def closed(self, session: StreamSession) -> None:
         self.open.discard(session)
         self._alarms.pop(session, None)
+        _, ids = self._indexed.pop(session, (0, frozenset()))
+        self._unfile(session, ids)
         self._frames += session.frames
         self._skipped += session.skipped
 
@@ -131,6 +167,7 @@ async def drive(
     offset: float,
     ticker: Ticker | None = None,
     alarm: _Alarm | None = None,
+    received: Callable[[], None] | None = None,
 ) -> None:
     """Run `session` over an accepted `websocket` until either side closes. Times: time.monotonic() + offset.
 
@@ -139,7 +176,9 @@ async def drive(
     stamped with time.time(), so a frame pushed for that write could still show the face before it.
     Timers are relative (call_later), so their loop-time granularity only shifts a wake-up, never t.
 
-    While the session streams, its tick deadlines go through `ticker` (one timer for every session waiting for
+    `alarm`, when given, is the one Streams rings on writes (else this loop watches the crowd itself), and
+    `received()` runs after every client message (Streams.reindex). While the session streams, its tick
+    deadlines go through `ticker` (one timer for every session waiting for
     the same tick); other deadlines (an idle timeout) get a timer of their own, cancelled when woken early.
 
     Two tasks: one advances the session and sends, sleeping until its next deadline on a future that the
@@ -165,6 +204,8 @@ async def drive(
                     return
                 data = event.get("text")
                 session.receive(data if data is not None else event.get("bytes") or b"", clock() + offset)
+                if received is not None:
+                    received()
                 alarm.ring()
         finally:
             gone = True
@@ -255,7 +296,8 @@ def router(
         )
         streams.open.add(session)
         try:
-            await drive(websocket, session, offset, streams.ticker, streams.alarm(session))
+            alarm = streams.alarm(session)
+            await drive(websocket, session, offset, streams.ticker, alarm, lambda: streams.reindex(session))
         except (WebSocketDisconnect, OSError):
             pass
         except Exception:

@@ -232,6 +232,16 @@ class StreamSession:
         """True while the subscription is not empty (frames are due on the grid)."""
         return self._streaming
 
+    @property
+    def subscribed(self) -> AbstractSet[str]:
+        """The shared avatars subscribed to (a live view: do not change it)."""
+        return self._subscribed
+
+    @property
+    def epoch(self) -> int:
+        """Changes whenever the subscription or the session's settings change (a hello)."""
+        return self._epoch
+
     # --- input --------------------------------------------------------------------------------------
 
     def receive(self, data: str | bytes, now: float) -> None:
