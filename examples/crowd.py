@@ -60,7 +60,9 @@ async def run(args: argparse.Namespace) -> None:
         sizes: set[int] = set()
         mover = asyncio.create_task(keep_moving())
         try:
-            async with client.stream(ids, fps=args.fps, encoding="binary") as stream:
+            # push=False: a crowd view redraws on its own tick and needs no frame between ticks for each write
+            # (with push, each of the movers' writes could add a whole-crowd frame, up to twice the fps).
+            async with client.stream(ids, fps=args.fps, encoding="binary", push=False) as stream:
                 start = last_report = time.monotonic()
                 second_frames = second_skipped = 0
                 async for frame in stream:
