@@ -196,12 +196,14 @@ def _factor(valence: np.ndarray, bias: np.ndarray | float, c: np.ndarray | float
 
 
 def _times(a: np.ndarray, b: np.ndarray | float) -> np.ndarray:
-    """a * b, in place in `a` when b broadcasts into it."""
-    if np.broadcast_shapes(a.shape, np.shape(b)) == a.shape:
+    """a * b, in place in `a` when b broadcasts into it (numpy refuses an output it would have to grow; asking
+    first with np.broadcast_shapes cost more than the multiplication itself for one face)."""
+    try:
         np.multiply(a, b, out=a)
-        return a
-    out: np.ndarray = a * b
-    return out
+    except ValueError:
+        out: np.ndarray = a * b
+        return out
+    return a
 
 
 def _all_zero(x: np.ndarray | float) -> bool:

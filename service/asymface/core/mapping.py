@@ -53,9 +53,10 @@ def predict(vad: np.ndarray, beta: np.ndarray) -> np.ndarray:
     x = np.asarray(vad, dtype=np.float64)
     y = np.empty_like(x, shape=(*x.shape[:-1], beta.shape[-1]))
     np.einsum("...k,kj->...j", x, beta, out=y)
-    # One pass of np.clip with the per-FPA bounds; it equals np.minimum then np.maximum to the bit because
-    # einsum's sum starts from +0 (it zeroes `out`, then adds), so y holds no -0, the one value where they differ.
-    np.clip(y, FPA_LOW, FPA_HIGH, out=y)
+    # The clip as two ufuncs: np.clip's wrapper costs more than both for one face, and one pass of np.clip saves
+    # little on a crowd (the same values: einsum's sum starts from +0, so y holds no -0, where they differ).
+    np.minimum(y, FPA_HIGH, out=y)
+    np.maximum(y, FPA_LOW, out=y)
     return y
 
 
