@@ -218,3 +218,14 @@ def test_parse_vad_text_tells_vads_from_keywords() -> None:
         parse_vad_text("1,2", "left")
     with pytest.raises(InvalidVad, match=r"left: valence must be a finite number within \[-1, 1\], got 1.5"):
         parse_vad_text("1.5,0,0", "left")
+
+
+def test_compose_gives_a_face_the_same_bits_alone_and_in_a_crowd() -> None:
+    # _scale_asymmetric has a form for a few faces and one for crowds: they must agree to the bit.
+    rng = np.random.default_rng(7)
+    crowd = rng.uniform(-1, 1, (500, 2, 3))
+    bias = rng.uniform(-1, 1, 500)
+    _, together = compose(crowd, PUBLISHED_BETA, bias=bias, symmetric_source="mean")
+    for i in range(0, 500, 50):
+        _, alone = compose(crowd[i], PUBLISHED_BETA, bias=float(bias[i]), symmetric_source="mean")
+        assert alone.tobytes() == together[i].tobytes()

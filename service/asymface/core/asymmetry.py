@@ -211,11 +211,24 @@ def _all_zero(x: np.ndarray | float) -> bool:
     return _is_zero(x) or (isinstance(x, np.ndarray) and not x.any())
 
 
+#: Below this many floats (a few faces) _scale_asymmetric works on whole rows: per-call overhead, not memory
+#: passes, is then what costs (one face: 3.5 us instead of 6.5 for the per-run form).
+_SMALL = 24 * 8
+
+
 def _scale_asymmetric(fpa: np.ndarray, factor: np.ndarray) -> None:
     """fpa (..., 2, 12) *= factor (..., 2, 1) on the five asymmetric FPAs, clipped to [-1, 1]; in place.
 
     The seven symmetric FPAs are left alone: a factor of exactly 1 and an in-range clip do not change them.
+    So the same bits come from two forms, chosen by size: for a crowd, the multiply and the clip run over the
+    two runs of asymmetric columns only (5 of 12 columns: fewer memory passes); for a few faces, over whole
+    rows with the factor set to exactly 1.0 on the symmetric columns (fewer calls).
     """
+    if fpa.size <= _SMALL:
+        np.multiply(fpa, np.where(ASYMMETRIC, factor, 1.0), out=fpa)
+        np.minimum(fpa, 1.0, out=fpa)
+        np.maximum(fpa, -1.0, out=fpa)
+        return
     for cols in _ASYMMETRIC_RUNS:
         part = fpa[..., cols]
         np.multiply(part, factor, out=part)
