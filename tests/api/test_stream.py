@@ -252,7 +252,7 @@ def test_a_write_asks_only_the_sessions_subscribed_to_its_avatars() -> None:
     for name, ids in (("ab", ["a", "b"]), ("b", ["b"]), ("c", ["c"])):
         s = Asked(c, resolve, 1000.0)
         s.name = name
-        streams.alarm(s)
+        streams.opened(s)
         for message in ({"type": "hello", "encoding": "binary"}, {"type": "subscribe", "avatars": ids}):
             s.receive(orjson.dumps(message).decode(), 1000.0)
             streams.reindex(s)

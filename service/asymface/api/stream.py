@@ -12,7 +12,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, KeysView, Mapping
 from collections.abc import Set as AbstractSet
 
 from fastapi import APIRouter, WebSocket
@@ -39,8 +39,7 @@ class Streams:
         self.offset = time.time() - time.monotonic()  # wall-clock timeline, monotonic ticks
         self.ticker = Ticker()
         self.memo = FaceMemo()
-        self.open: set[StreamSession] = set()
-        self._alarms: dict[StreamSession, _Alarm] = {}  # the sessions a write may wake (see touched)
+        self._alarms: dict[StreamSession, _Alarm] = {}  # the open sessions, each with its sending loop's alarm
         # Who subscribes to what, so that a write asks only its avatars' sessions (see reindex).
         self._by_avatar: dict[str, set[StreamSession]] = {}
         self._indexed: dict[StreamSession, tuple[int, frozenset[str]]] = {}
@@ -87,18 +86,21 @@ class Streams:
                 if not sessions:
                     del self._by_avatar[avatar_id]
 
+    @property
+    def open(self) -> KeysView[StreamSession]:
+        return self._alarms.keys()
+
+    def opened(self, session: StreamSession) -> _Alarm:
+        """Count `session` as open; returns the alarm that wakes its sending loop (touched() rings it on writes)."""
+        alarm = self._alarms[session] = _Alarm()
+        return alarm
+
     def closed(self, session: StreamSession) -> None:
-        self.open.discard(session)
         self._alarms.pop(session, None)
         _, ids = self._indexed.pop(session, (0, frozenset()))
         self._unfile(session, ids)
         self._frames += session.frames
         self._skipped += session.skipped
-
-    def alarm(self, session: StreamSession) -> _Alarm:
-        """The alarm that wakes `session`'s sending loop, rung by touched() on writes until closed()."""
-        alarm = self._alarms[session] = _Alarm()
-        return alarm
 
     def stats(self) -> dict[str, int]:
         return {
@@ -161,14 +163,7 @@ class Ticker:
             alarm.ring()
 
 
-async def drive(
-    websocket: WebSocket,
-    session: StreamSession,
-    offset: float,
-    ticker: Ticker | None = None,
-    alarm: _Alarm | None = None,
-    received: Callable[[], None] | None = None,
-) -> None:
+async def drive(websocket: WebSocket, session: StreamSession, streams: Streams, alarm: _Alarm) -> None:
     """Run `session` over an accepted `websocket` until either side closes. Times: time.monotonic() + offset.
 
     The clock is time.monotonic(), not loop.time(): uvloop's loop time is cached per loop iteration at
@@ -176,24 +171,18 @@ async def drive(
     stamped with time.time(), so a frame pushed for that write could still show the face before it.
     Timers are relative (call_later), so their loop-time granularity only shifts a wake-up, never t.
 
-    `alarm`, when given, is the one Streams rings on writes (else this loop watches the crowd itself), and
-    `received()` runs after every client message (Streams.reindex). While the session streams, its tick
-    deadlines go through `ticker` (one timer for every session waiting for
-    the same tick); other deadlines (an idle timeout) get a timer of their own, cancelled when woken early.
+    `alarm` is the one `streams.opened(session)` gave, which Streams rings on writes; after every client
+    message Streams re-files the session's subscription (Streams.reindex). While the session streams, its
+    tick deadlines go through `streams.ticker` (one timer for every session waiting for the same tick);
+    other deadlines (an idle timeout) get a timer of their own, cancelled when woken early.
 
     Two tasks: one advances the session and sends, sleeping until its next deadline on a future that the
     receiving task resolves early when a message arrives (cheaper per tick than asyncio.wait); this
     coroutine waits for the sending task.
     """
     loop = asyncio.get_running_loop()
-    clock = time.monotonic
-    own_watch = alarm is None  # no alarm given: no Streams rings it on writes, so watch the crowd here
-    alarm = alarm if alarm is not None else _Alarm()
+    clock, offset = time.monotonic, streams.offset
     gone = False
-
-    def touched(ids: AbstractSet[str] | None) -> None:
-        if session.touched(ids, clock() + offset):
-            alarm.ring()
 
     async def receiving() -> None:
         nonlocal gone
@@ -204,8 +193,7 @@ async def drive(
                     return
                 data = event.get("text")
                 session.receive(data if data is not None else event.get("bytes") or b"", clock() + offset)
-                if received is not None:
-                    received()
+                streams.reindex(session)
                 alarm.ring()
         finally:
             gone = True
@@ -215,7 +203,7 @@ async def drive(
         # Bound once: this loop runs once per client per tick.
         send, advance, next_deadline = websocket.send, session.advance, session.next_deadline
         create_future, call_later, ring = loop.create_future, loop.call_later, alarm.ring
-        wake = ticker.wake if ticker is not None else None
+        wake = streams.ticker.wake
         while True:
             for message in advance(clock() + offset):
                 if message.__class__ is bytes:
@@ -235,7 +223,7 @@ async def drive(
                 delay = deadline - (clock() + offset)
                 if delay <= 0:
                     continue
-                if wake is not None and session.streaming:
+                if session.streaming:
                     wake(deadline, delay, alarm)
                 else:
                     timer = call_later(delay, ring)
@@ -246,8 +234,6 @@ async def drive(
                 if timer is not None:
                     timer.cancel()
 
-    # A write to a subscribed avatar wakes the sender (push).
-    unwatch = session.crowd.watch(touched) if own_watch else (lambda: None)
     receiver = asyncio.ensure_future(receiving())
     # The sending loop runs as its own task: each tick then resumes only its frames, not the whole ASGI
     # middleware stack this coroutine is called from (awaiting the task forwards a cancellation to it).
@@ -255,7 +241,6 @@ async def drive(
     try:
         await sender
     finally:
-        unwatch()
         sender.cancel()
         receiver.cancel()
         with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -290,14 +275,11 @@ def router(
             elif not keys.allows(header_key, "read"):
                 await websocket.close(CLOSE_POLICY, "unauthorized: the API key is not valid")
                 return
-        offset = streams.offset
-        session = StreamSession(
-            hub.crowd, resolve, time.monotonic() + offset, limits, authorize, table, memo=streams.memo
-        )
-        streams.open.add(session)
+        now = time.monotonic() + streams.offset
+        session = StreamSession(hub.crowd, resolve, now, limits, authorize, table, memo=streams.memo)
+        alarm = streams.opened(session)
         try:
-            alarm = streams.alarm(session)
-            await drive(websocket, session, offset, streams.ticker, alarm, lambda: streams.reindex(session))
+            await drive(websocket, session, streams, alarm)
         except (WebSocketDisconnect, OSError):
             pass
         except Exception:
