@@ -14,8 +14,10 @@ Readings made here:
   grid goes on. With changes_only a frame lists only the avatars whose float32 face differs from the
   one last sent, and a tick with no change sends nothing (seq counts frames sent, not ticks).
 - Push (hello.push, on by default): a write to a subscribed shared avatar (the driver passes the crowd's
-  notices to touched()) makes the next advance() send a frame at once, at t = now, off the grid, so a
-  pipeline's PUT shows within the write's own latency instead of up to a tick later. At most one push
+  notices to touched()) makes the next advance() send a frame at once, off the grid, at the time the
+  driver noticed the write (one time for every session it wakes, so they share the faces: FaceMemo) or
+  at the advance's time, so a pipeline's PUT shows within the write's own latency instead of up to a tick
+  later. At most one push
   frame between two ticks (later writes in that interval show at the next tick), so frames stay bounded
   by twice the fps whatever the writers do; the grid itself does not move.
 - The subscription lists the shared avatars in the order subscribed, then "self" (the private avatar
