@@ -90,6 +90,11 @@ EARLY_S = 0.001
 _pack_header = HEADER.pack
 
 
+def _header(seq: int, t: float, count: int, skipped: int) -> bytes:
+    """A full binary frame's header (stream.frames), packed inline: the resting path runs once per client per tick."""
+    return _pack_header(MAGIC, VERSION, 0, seq & 0xFFFFFFFF, t, count, FLOATS_PER_AVATAR, min(skipped, 0xFFFF))
+
+
 class TooManySubscriptions(AsymfaceError):
     """A subscribe that would hold more than max_subscriptions avatars; nothing of it is applied."""
 
@@ -477,10 +482,7 @@ class StreamSession:
                 return None  # every avatar rests and none changed since the last frame sent
             self.frames = seq + 1
             self._pending_skips = 0
-            header = _pack_header(
-                MAGIC, VERSION, 0, seq & 0xFFFFFFFF, t, self._rest_count, FLOATS_PER_AVATAR, min(skipped, 0xFFFF)
-            )
-            return header + self._rest_payload
+            return _header(seq, t, self._rest_count, skipped) + self._rest_payload
         if resting and self.changes_only and self._last is not None:
             return None  # every avatar rests and none changed since the last frame sent
         binary = self.encoding == "binary"
@@ -494,18 +496,11 @@ class StreamSession:
             if part is not None:
                 # Another session sent these avatars at this t: only the header is this session's.
                 payload, count, rest_from = part
-                if t >= rest_from:
-                    self._rest_key, self._rest_from, self._rest_payload = key, rest_from, payload
-                    self._rest_count = count if binary else -1
-                else:
-                    self._rest_key = None
+                self._keep(key, t, rest_from, payload, count if binary else -1)
                 self.frames = seq + 1
                 self._pending_skips = 0
                 if binary:
-                    header = _pack_header(
-                        MAGIC, VERSION, 0, seq & 0xFFFFFFFF, t, count, FLOATS_PER_AVATAR, min(skipped, 0xFFFF)
-                    )
-                    return header + payload
+                    return _header(seq, t, count, skipped) + payload
                 return json_frame(seq, t, payload, skipped=skipped)
             views = self._views()
             fpa = self._faces(views, t)
@@ -544,25 +539,29 @@ class StreamSession:
                 if full is None or full.count != n:
                     full = self._full = FullFrames(n)
                 frame = full.frame(seq, t, fpa, skipped=skipped)
-                if memo is not None and shared is not None:
-                    memo.put_part(t, self.crowd.version, shared, True, (frame[HEADER.size :], n, rest_from))
-                if t >= rest_from:
-                    self._rest_key, self._rest_from, self._rest_payload = key, rest_from, frame[HEADER.size :]
-                    self._rest_count = n
+                if (memo is not None and shared is not None) or t >= rest_from:
+                    records = frame[HEADER.size :]
+                    if memo is not None and shared is not None:
+                        memo.put_part(t, self.crowd.version, shared, True, (records, n, rest_from))
+                    self._keep(key, t, rest_from, records, n)
                 else:
                     self._rest_key = None
                 return frame
             payload = json_avatars(self.avatars, fpa, None if plan is None else plan.render(fpa, weights))
             if memo is not None and shared is not None:
                 memo.put_part(t, self.crowd.version, shared, False, (payload, n, rest_from))
-            if t >= rest_from:
-                self._rest_key, self._rest_from, self._rest_payload = key, rest_from, payload
-                self._rest_count = -1
-            else:
-                self._rest_key = None
+            self._keep(key, t, rest_from, payload, -1)
         self.frames += 1
         self._pending_skips = 0
         return json_frame(seq, t, payload, skipped=skipped)
+
+    def _keep(self, key: tuple[int, int, int], t: float, rest_from: float, payload: bytes, count: int) -> None:
+        """Keep a full frame's encoded avatars for the resting path when every avatar rests from t on (else
+        forget the kept ones); count: their binary records, -1 for JSON."""
+        if t >= rest_from:
+            self._rest_key, self._rest_from, self._rest_payload, self._rest_count = key, rest_from, payload, count
+        else:
+            self._rest_key = None
 
     def _faces(self, views: list[View], t: float) -> np.ndarray:
         """(S, 2, 12) FPAs of the subscription at t: evaluate(), or the memo's when another session had them."""
