@@ -298,12 +298,11 @@ class Crowd:
 
     # --- watching -----------------------------------------------------------------------------------
 
-    def watch(self, watcher: Watcher) -> Callable[[], None]:
-        """Call `watcher(ids)` after every change, synchronously: ids is the set of avatars changed (written
-        or dropped), or None when every avatar may have (a snapshot replaced the crowd). Returns the unwatch.
+    def watch(self, watcher: Watcher) -> None:
+        """Call `watcher(ids)` after every change, for the crowd's life, synchronously: ids is the set of
+        avatars changed (written or dropped), or None when every avatar may have (a snapshot replaced it).
         """
         self._watchers.add(watcher)
-        return lambda: self._watchers.discard(watcher)
 
     def _notify(self, ids: AbstractSet[str] | None) -> None:
         for watcher in tuple(self._watchers):
