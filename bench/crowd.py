@@ -10,7 +10,7 @@ random sides, "moving" in an hour-long transition, playing "flows" (looping two-
 "rest" (their transition ended). One StreamSession (binary, 60 Hz) subscribes to all of them, and the
 ticks run at advancing t on the 60 Hz grid. Per tick and state:
 - evaluate: stream.crowd.evaluate(views, t), the faces;
-- encode: stream.frames.encode_records of those faces;
+- encode: stream.frames.FullFrames.frame of those faces (the session's full binary frame);
 - tick: StreamSession.advance(t), which is _frame(t) (evaluate + encode + header, or the reused rest
   frame) plus the `ended` check: the real per-tick path of a session.
 Each is the median and p99 of wall-clock ms over the ticks, with the median's share of the 16.7 ms
@@ -33,7 +33,7 @@ import numpy as np
 from asymface.core.flows import parse_flow
 from asymface.core.samples import PUBLISHED_BETA
 from asymface.stream.crowd import AvatarState, Crowd, evaluate
-from asymface.stream.frames import encode_records
+from asymface.stream.frames import FullFrames
 from asymface.stream.pose import parse_target
 from asymface.stream.session import StreamSession
 
@@ -108,11 +108,11 @@ def measure(kind: str, n: int, ticks: int, writes: int = 30) -> dict[str, tuple[
     crowd, ids = populate(n, kind)
     session = session_over(crowd, ids)
     views = session._views()  # the session's own views: the same row and flow-bank caches as its ticks use
-    index = np.arange(len(ids))
+    full = FullFrames(len(ids))
     fpa = evaluate(views, T0)[1]
     parts = {
         "evaluate": timed(ticks, lambda t: evaluate(views, t)),
-        "encode": timed(ticks, lambda t: encode_records(index, fpa)),  # the faces of t = T0, encoded
+        "encode": timed(ticks, lambda t: full.frame(0, t, fpa)),  # the faces of t = T0, encoded
         "tick": timed(ticks, session.advance),
     }
     assert session.skipped == 0, "the tick loop must land on the grid"

@@ -42,11 +42,9 @@ __all__ = [
     "VERSION",
     "BinaryFrame",
     "FullFrames",
-    "binary_frame",
     "decode_binary",
     "encode_binary",
     "encode_json",
-    "encode_records",
     "json_avatars",
     "json_frame",
 ]
@@ -89,29 +87,10 @@ class BinaryFrame:
     fpa: np.ndarray
 
 
-def encode_records(index: np.ndarray, fpa: np.ndarray) -> bytes:
-    """The records of a binary frame: index (n,) positions in the subscription, fpa (n, 24) or (n, 2, 12)."""
-    n = len(index)
-    records = np.empty(n, dtype=RECORD)
-    records["index"] = index
-    # One cast-and-copy pass straight into the records, whatever the layout of `fpa` (evaluate's is column-major).
-    records["fpa"].reshape(np.shape(fpa))[...] = fpa
-    return records.tobytes()
-
-
-def binary_frame(seq: int, t: float, records: bytes, *, flags: int = 0, skipped: int = 0) -> bytes:
-    """A binary frame from its encoded records (encode_records), so unchanged records can be reused."""
-    count = len(records) // RECORD.itemsize
-    header = HEADER.pack(
-        MAGIC, VERSION, flags, seq & 0xFFFFFFFF, t, count, FLOATS_PER_AVATAR, min(max(skipped, 0), 0xFFFF)
-    )
-    return header + records
-
-
 def encode_binary(seq: int, t: float, index: np.ndarray, fpa: np.ndarray, *, flags: int = 0, skipped: int = 0) -> bytes:
     """One binary frame: index (n,) positions in the subscription, fpa (n, 24) or (n, 2, 12), any float.
 
-    Built in one buffer, header in front (the same bytes as binary_frame of encode_records, one copy fewer).
+    Built in one buffer, header in front.
     """
     data = _buffer(len(index))
     records = _records(data)

@@ -477,7 +477,7 @@ class StreamSession:
         seq, skipped = self.frames, self._pending_skips
         if resting and self._rest_count >= 0:
             # The hot path of a resting binary subscription: the records are reused, the header's seq, t and
-            # skipped move (binary_frame's header, packed inline: this runs once per client per tick).
+            # skipped move (_header: this runs once per client per tick).
             if self.changes_only and self._last is not None:
                 return None  # every avatar rests and none changed since the last frame sent
             self.frames = seq + 1
