@@ -132,13 +132,9 @@ def blend(vad: np.ndarray, inter_face: np.ndarray | float) -> np.ndarray:
     mean = np.add(vad[..., 0:1, :], vad[..., 1:2, :])
     mean /= 2.0
     amount = np.expand_dims(inter_face, (-1, -2)) if np.ndim(inter_face) else inter_face
-    spread: np.ndarray = np.subtract(vad, mean)
-    if np.broadcast_shapes(spread.shape, np.shape(amount)) == spread.shape:
-        spread *= amount
-        np.subtract(vad, spread, out=spread)
-        return spread
-    out: np.ndarray = vad - amount * spread
-    return out
+    spread = _times(np.subtract(vad, mean), amount)  # in place, unless I broadcasts the face wider
+    np.subtract(vad, spread, out=spread)
+    return spread
 
 
 def _runs(mask: np.ndarray) -> tuple[slice, ...]:
