@@ -49,3 +49,23 @@ class Settings(BaseSettings):
     ws_idle_timeout_s: float = Field(60.0, gt=0, description="Close a stream with nothing subscribed after this.")
     ws_messages_per_s: float = Field(50.0, gt=0, description="Sustained client messages per second (1008 above).")
     ws_message_burst: int = Field(200, ge=1, description="Client messages allowed in a burst above that rate.")
+    ws_send_timeout_s: float = Field(
+        10.0, gt=0, description="Close a stream (1008) whose client has not accepted a frame for this long."
+    )
+    ws_hello_timeout_s: float = Field(5.0, gt=0, description="Close a stream (1008) that sent no valid hello by then.")
+
+    # Isolation: heavy work off the event loop, hosts and origins, connection limits.
+    render_workers: int = Field(1, ge=1, le=16, description="Threads baking POST /v1/flows/render off the event loop.")
+    render_queue: int = Field(4, ge=0, le=1000, description="Renders that may wait for a thread (503 busy above).")
+    stream_workers: int = Field(1, ge=1, le=16, description="Threads building the frames of large stream sessions.")
+    allowed_hosts: str = Field(
+        "",
+        description="Comma-separated Host names served (ports ignored; `*`: any); empty: localhost, 127.0.0.1, "
+        "[::1] and ASYMFACE_HOST when it is a name or a specific address.",
+    )
+    cors_origins: str = Field(
+        "", description="Comma-separated browser origins allowed to call the API and open streams (`*`: any)."
+    )
+    limit_concurrency: int = Field(
+        0, ge=0, description="uvicorn's limit_concurrency: connections plus tasks before 503s (0: no limit)."
+    )

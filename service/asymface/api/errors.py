@@ -29,6 +29,7 @@ from ..core.errors import (
 from ..hub.base import HubUnavailable
 from ..stream.crowd import TooManyAvatars, UnknownAvatar
 from .auth import Forbidden, Unauthorized
+from .offload import Busy
 
 log = logging.getLogger("asymface.api")
 
@@ -54,6 +55,7 @@ STATUS: tuple[tuple[type[AsymfaceError], int], ...] = (
     (Unauthorized, 401),
     (Forbidden, 403),
     (HubUnavailable, 503),
+    (Busy, 503),
     (UnknownKeyword, 404),
     (UnknownTarget, 404),
     (BodyTooLarge, 413),
@@ -65,7 +67,7 @@ STATUS: tuple[tuple[type[AsymfaceError], int], ...] = (
     (AsymfaceError, 400),
 )
 
-#: 401 says how to authenticate; 503 (the hub is down) says when to try again.
+#: 401 says how to authenticate; 503 (the hub is down, or heavy work is queued full) says when to try again.
 _STATUS_HEADERS = {401: {"WWW-Authenticate": "Bearer"}, 503: {"Retry-After": "1"}}
 
 _HTTP_CODES = {
