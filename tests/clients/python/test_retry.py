@@ -17,7 +17,7 @@ from asymface_client import (
     TimedOut,
     TransportError,
 )
-from asymface_client._retry import after_error
+from asymface_client._retry import after_error, after_response
 
 OK = httpx.Response(200, json={"status": "ok"})
 UNAVAILABLE = httpx.Response(503, json={"error": "unavailable", "detail": "the hub is down"})
@@ -197,3 +197,125 @@ def test_async_client_gives_up_after_count_retries() -> None:
     with pytest.raises(TimedOut, match="3 attempts"):
         anyio.run(_async_health(script))
     assert len(script.requests) == 3
+
+
+# --- writes: a 503 means "unknown", and PUT and DELETE are retried as the idempotent calls they are ---
+
+HUB_DOWN = httpx.Response(
+    503, headers={"Retry-After": "1"}, json={"error": "hub_unavailable", "detail": "the avatar store is down"}
+)
+GONE = httpx.Response(404, json={"error": "unknown_avatar", "detail": "no live avatar 'a'"})
+NO_CONTENT = httpx.Response(204)
+FACE = httpx.Response(
+    200,
+    json={
+        "id": "a",
+        "t": 1.0,
+        "left": {"vad": [0, 0, 0], "fpa": [0.0] * 12},
+        "right": {"vad": [0, 0, 0], "fpa": [0.0] * 12},
+        "moving": False,
+        "until": None,
+        "rev": 7,
+        "expires": 61.0,
+    },
+)
+
+
+@pytest.mark.parametrize(
+    ("write", "path"),
+    [
+        (lambda avatar: avatar.set("sad"), "/v1/avatars/a"),
+        (lambda avatar: avatar.play({"left": [{"t": 0, "emotion": {"keyword": "sad"}}]}), "/v1/avatars/a/flow"),
+    ],
+    ids=["set", "play"],
+)
+def test_a_put_is_retried_after_hub_unavailable_honouring_retry_after(
+    waits: list[float], write: Callable[[object], object], path: str
+) -> None:
+    script = Script([HUB_DOWN, HUB_DOWN, FACE])
+    with _client(script, Retry(count=2, backoff=100.0)) as client:
+        assert write(client.avatar("a")).rev == 7  # type: ignore[attr-defined]
+    assert [(r.method, r.url.path) for r in script.requests] == [("PUT", path)] * 3
+    assert script.requests[0].content == script.requests[2].content  # the same write, again
+    assert waits == [1.0, 1.0]
+
+
+def test_a_put_that_stays_unavailable_raises_after_its_attempts(waits: list[float]) -> None:
+    script = Script([HUB_DOWN])
+    with _client(script, Retry(count=2)) as client, pytest.raises(ServiceUnavailable) as caught:
+        client.avatar("a").set("sad")
+    assert len(script.requests) == 3 and caught.value.code == "hub_unavailable"
+
+
+@pytest.mark.parametrize(
+    "first",
+    [HUB_DOWN, httpx.ReadError("reset after sending"), httpx.ReadTimeout("no answer")],
+    ids=["503", "read-error", "read-timeout"],
+)
+def test_a_delete_retried_after_an_unknown_outcome_takes_404_as_gone(waits: list[float], first: Step) -> None:
+    script = Script([first, GONE])
+    with _client(script) as client:
+        assert client.avatar("a").delete() is None
+    assert [r.method for r in script.requests] == ["DELETE", "DELETE"]
+
+
+def test_a_delete_retried_after_a_503_succeeds_with_204(waits: list[float]) -> None:
+    script = Script([HUB_DOWN, NO_CONTENT])
+    with _client(script) as client:
+        client.avatar("a").delete()
+    assert len(script.requests) == 2
+
+
+def test_a_delete_of_an_unknown_avatar_still_raises_404() -> None:
+    script = Script([GONE])
+    with _client(script) as client, pytest.raises(InvalidRequest) as caught:
+        client.avatar("a").delete()
+    assert (caught.value.status, caught.value.code) == (404, "unknown_avatar")
+
+
+def test_a_404_after_attempts_that_never_left_is_still_an_error() -> None:
+    script = Script([httpx.ConnectError("refused"), GONE])
+    with _client(script) as client, pytest.raises(InvalidRequest):
+        client.avatar("a").delete()
+    assert len(script.requests) == 2
+
+
+def test_a_get_404_after_a_503_is_still_an_error() -> None:
+    script = Script([HUB_DOWN, GONE])
+    with _client(script, NO_WAIT) as client, pytest.raises(InvalidRequest):
+        client.avatar("a").get()
+
+
+def test_no_retry_starts_after_the_total_time() -> None:
+    retry = Retry(count=5, total=2.5)
+    assert after_response(retry, 0, True, HUB_DOWN, elapsed=0.0) == 1.0
+    assert after_response(retry, 1, True, HUB_DOWN, elapsed=1.5) == 1.0
+    assert after_response(retry, 2, True, HUB_DOWN, elapsed=1.6) is None  # would start at 2.6 s
+    assert after_error(retry, 0, True, httpx.ReadError("reset"), elapsed=2.6) is None
+
+
+def test_the_total_time_bounds_the_attempts_of_a_real_call() -> None:
+    # Many retries allowed, 25..50 ms apart, within 0.3 s: the total ends the call, not the count.
+    script = Script([UNAVAILABLE])
+    retry = Retry(count=1000, backoff=0.05, max_delay=0.05, total=0.3)
+    with _client(script, retry) as client, pytest.raises(ServiceUnavailable):
+        client.avatar("a").set("sad")
+    assert 2 <= len(script.requests) <= 14
+
+
+def test_a_503_is_not_retried_for_a_call_that_is_not_idempotent() -> None:
+    assert after_response(Retry(backoff=0.0), 0, False, HUB_DOWN) is None
+    assert after_response(Retry(backoff=0.0), 0, True, HUB_DOWN) == 1.0
+
+
+def test_async_client_retries_writes_and_takes_a_retried_delete_404_as_gone() -> None:
+    script = Script([HUB_DOWN, FACE, httpx.ReadError("reset"), GONE])
+
+    async def main() -> object:
+        async with AsyncClient(transport=httpx.MockTransport(script), retry=Retry(max_delay=0.0)) as client:
+            face = await client.avatar("a").set("sad")
+            await client.avatar("a").delete()
+            return face.rev
+
+    assert anyio.run(main) == 7
+    assert [r.method for r in script.requests] == ["PUT", "PUT", "DELETE", "DELETE"]

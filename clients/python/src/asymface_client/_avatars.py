@@ -21,6 +21,11 @@ class Avatar:
     """A live avatar of a `Client`, by id: `set` a target, `play` a flow, `get` its face, `delete` it.
 
     Every poller and stream subscriber, on any instance of the service, sees it move.
+
+    Writes under store faults: a 503 (`hub_unavailable`) means the write may or may not have been
+    applied. `set`, `play` and `delete` are idempotent in their end state, so the client retries them
+    (the `Retry` of the client: 3 attempts by default, Retry-After honoured, within 10 s); one that
+    still raises `ServiceUnavailable` may have landed or not: write again to be sure.
     """
 
     def __init__(self, client: Client, avatar_id: str) -> None:
@@ -105,7 +110,11 @@ class Avatar:
         return self._client._send(_calls.get_avatar(self._id, at, outputs))
 
     def delete(self) -> None:
-        """DELETE /v1/avatars/{id}: subscribers see the neutral face from then on."""
+        """DELETE /v1/avatars/{id}: subscribers see the neutral face from then on.
+
+        An avatar that does not exist raises `InvalidRequest` (404 unknown_avatar), unless an earlier
+        attempt of this call may have deleted it (a 503 or a lost answer): then the 404 is success.
+        """
         self._client._send(_calls.delete_avatar(self._id))
 
 

@@ -29,10 +29,15 @@ class Call(Generic[T]):
     body: Any = None  # JSON-able; None sends no body
     idempotent: bool = True  # the drivers retry idempotent calls after errors that may have reached the service
     answers: frozenset[int] = frozenset()  # statuses besides 2xx that are an answer to decode, not an error
+    # Statuses that are an answer once an earlier attempt may have run the call (a 503, or a connection
+    # lost after sending): DELETE's 404 then means "gone", perhaps by that earlier attempt.
+    answers_after_unknown: frozenset[int] = frozenset()
     accept: str | None = None  # replaces the client's Accept header
 
-    def is_answer(self, response: httpx.Response) -> bool:
-        return response.is_success or response.status_code in self.answers
+    def is_answer(self, response: httpx.Response, unknown: bool = False) -> bool:
+        """`unknown`: an earlier attempt of this call may have been applied."""
+        status = response.status_code
+        return response.is_success or status in self.answers or (unknown and status in self.answers_after_unknown)
 
     def headers(self, content: bytes | None) -> dict[str, str] | None:
         headers = {"content-type": "application/json"} if content else {}
@@ -77,7 +82,8 @@ def _avatar_path(avatar_id: str) -> str:
 
 
 def put_avatar(avatar_id: str, body: dict[str, Any]) -> Call[AvatarFace]:
-    # Idempotent as PUT is: a repeat restarts the same transition toward the same target.
+    # Idempotent as PUT is: a repeat restarts the same transition toward the same target, so a retry
+    # after a 503 (which may or may not have been applied) ends where one write would.
     return Call("PUT", _avatar_path(avatar_id), _json(_wire.to_avatar_face), body=body)
 
 
@@ -93,8 +99,9 @@ def get_avatar(avatar_id: str, at: float | None, outputs: Sequence[str] = ()) ->
 
 
 def delete_avatar(avatar_id: str) -> Call[None]:
-    # Not idempotent for the caller: a repeat that arrives after the first answers 404.
-    return Call("DELETE", _avatar_path(avatar_id), _nothing, idempotent=False)
+    # Idempotent in its end state (the avatar is gone); a repeat that lands after an attempt that did
+    # delete it answers 404, which after an unknown attempt is the answer "gone", not an error.
+    return Call("DELETE", _avatar_path(avatar_id), _nothing, answers_after_unknown=frozenset({404}))
 
 
 def list_avatars(prefix: str, after: str, limit: int | None) -> Call[AvatarList]:

@@ -36,7 +36,7 @@ from ._models import (
     SymmetricSource,
 )
 from ._protocol import StreamSession
-from ._retry import DEFAULT_RETRY, Retry, after_error, after_response
+from ._retry import DEFAULT_RETRY, Retry, after_error, after_response, may_have_run
 from ._streams import STREAM_RETRY, AsyncStream, Stream
 from ._version import __version__
 from ._wire import EmotionLike
@@ -100,8 +100,9 @@ class Client:
 
     `api_key` is sent as `Authorization: Bearer KEY` (and in a stream's hello) to a service with
     ASYMFACE_API_KEYS. `timeout` is httpx's for each attempt: seconds allowed to connect, and between
-    bytes sent or received (or an `httpx.Timeout`); `retry` says how often a 503 or a lost connection
-    is retried (`Retry(count=0)`: never). `transport` goes to httpx unchanged (tests pass an
+    bytes sent or received (or an `httpx.Timeout`); `retry` says how often and for how long a 503 or a
+    lost connection is retried (by default twice, honouring Retry-After, within 10 s; `Retry(count=0)`:
+    never). A 503 on a write means "unknown, retry": see `Retry`. `transport` goes to httpx unchanged (tests pass an
     `httpx.MockTransport`). Use it as a context manager, or call `close()`.
     """
 
@@ -143,22 +144,25 @@ class Client:
 
     def _send(self, call: _calls.Call[T]) -> T:
         content = call.content()
-        attempt = 0
+        attempt, started = 0, time.monotonic()
+        unknown = False  # an earlier attempt may have been applied (a 503, or sent and then lost)
         while True:
             try:
                 response = self._http.request(
                     call.method, call.path, params=call.params, content=content, headers=call.headers(content)
                 )
             except httpx.TransportError as exc:
-                wait = after_error(self._retry, attempt, call.idempotent, exc)
+                unknown |= may_have_run(exc)
+                wait = after_error(self._retry, attempt, call.idempotent, exc, time.monotonic() - started)
                 if wait is None:
                     raise _transport_error(exc, call, self._base_url, attempt + 1) from exc
             else:
-                if call.is_answer(response):
+                if call.is_answer(response, unknown):
                     return _decode(call, response)
-                wait = after_response(self._retry, attempt, call.idempotent, response)
+                wait = after_response(self._retry, attempt, call.idempotent, response, time.monotonic() - started)
                 if wait is None:
                     raise from_response(response)
+                unknown = True
             time.sleep(wait)
             attempt += 1
 
@@ -466,22 +470,25 @@ class AsyncClient:
 
     async def _send(self, call: _calls.Call[T]) -> T:
         content = call.content()
-        attempt = 0
+        attempt, started = 0, time.monotonic()
+        unknown = False  # an earlier attempt may have been applied (a 503, or sent and then lost)
         while True:
             try:
                 response = await self._http.request(
                     call.method, call.path, params=call.params, content=content, headers=call.headers(content)
                 )
             except httpx.TransportError as exc:
-                wait = after_error(self._retry, attempt, call.idempotent, exc)
+                unknown |= may_have_run(exc)
+                wait = after_error(self._retry, attempt, call.idempotent, exc, time.monotonic() - started)
                 if wait is None:
                     raise _transport_error(exc, call, self._base_url, attempt + 1) from exc
             else:
-                if call.is_answer(response):
+                if call.is_answer(response, unknown):
                     return _decode(call, response)
-                wait = after_response(self._retry, attempt, call.idempotent, response)
+                wait = after_response(self._retry, attempt, call.idempotent, response, time.monotonic() - started)
                 if wait is None:
                     raise from_response(response)
+                unknown = True
             await anyio.sleep(wait)
             attempt += 1
 

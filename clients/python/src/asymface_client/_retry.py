@@ -17,16 +17,23 @@ class Retry:
 
     Waits `backoff * 2**n` seconds before retry n (0-based), at most `max_delay`, times a random factor
     in [0.5, 1] so that many clients do not come back at once; a `Retry-After` header (in seconds)
-    replaces that wait, still capped by `max_delay`. `Retry(count=0)` never retries.
+    replaces that wait, still capped by `max_delay`. No retry starts later than `total` seconds after
+    the call's first attempt began (an attempt under way keeps its own timeout). `Retry(count=0)` never
+    retries.
 
-    A call that may have reached the service (the connection broke after the request was sent, or no
-    answer came in time) is retried only if it is idempotent; every call of API v1 today is.
+    A 503 means "unknown": a write (PUT or DELETE /v1/avatars/...) may have been applied before the
+    service lost its store's answer. So is a call whose connection broke after the request was sent, or
+    that got no answer in time. Such a call is retried only if it is idempotent; every call of API v1
+    is: PUT and DELETE end in the same state however often they land, and the POSTs compute without
+    storing anything. A call marked not idempotent would be retried only after errors raised before any
+    byte of it left (a refused connection), never after a 503.
     """
 
     count: int = 2
     backoff: float = 0.25
     max_delay: float = 4.0
     statuses: frozenset[int] = frozenset({503})
+    total: float = 10.0
 
     def delay(self, attempt: int, retry_after: float | None = None) -> float:
         """Seconds to wait before retry number `attempt` (0-based)."""
@@ -49,17 +56,33 @@ def _retry_after(response: httpx.Response) -> float | None:
     return float(value) if value.isdigit() else None
 
 
-def after_response(retry: Retry, attempt: int, idempotent: bool, response: httpx.Response) -> float | None:
-    """The wait before retrying a call that got `response` on attempt `attempt`, or None: do not retry."""
+def _within(retry: Retry, wait: float, elapsed: float) -> float | None:
+    return wait if elapsed + wait <= retry.total else None
+
+
+def may_have_run(error: httpx.TransportError) -> bool:
+    """Whether a call that failed with `error` may have reached the service (and been applied there)."""
+    return not isinstance(error, _NOT_SENT)
+
+
+def after_response(
+    retry: Retry, attempt: int, idempotent: bool, response: httpx.Response, elapsed: float = 0.0
+) -> float | None:
+    """The wait before retrying a call that got `response` on attempt `attempt`, or None: do not retry.
+
+    `elapsed`: seconds since the call's first attempt began.
+    """
     if attempt >= retry.count or not idempotent or response.status_code not in retry.statuses:
         return None
-    return retry.delay(attempt, _retry_after(response))
+    return _within(retry, retry.delay(attempt, _retry_after(response)), elapsed)
 
 
-def after_error(retry: Retry, attempt: int, idempotent: bool, error: httpx.TransportError) -> float | None:
+def after_error(
+    retry: Retry, attempt: int, idempotent: bool, error: httpx.TransportError, elapsed: float = 0.0
+) -> float | None:
     """The wait before retrying a call that failed with `error` on attempt `attempt`, or None."""
     if attempt >= retry.count or isinstance(error, _PERMANENT):
         return None
-    if not idempotent and not isinstance(error, _NOT_SENT):
+    if not idempotent and may_have_run(error):
         return None
-    return retry.delay(attempt)
+    return _within(retry, retry.delay(attempt), elapsed)
