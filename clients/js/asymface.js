@@ -179,7 +179,8 @@ export const DEFAULT_BASE_URL = "http://127.0.0.1:8000";
  * @property {(target: AvatarTarget, options?: CallOptions) => Promise<AvatarFace>} set PUT /v1/avatars/{id}
  * @property {(flow: Flow, options?: PlayOptions) => Promise<AvatarFace>} play PUT /v1/avatars/{id}/flow
  * @property {(options?: {at?: number, outputs?: string[], signal?: AbortSignal}) => Promise<AvatarFace>} get GET /v1/avatars/{id}; `outputs` adds rig targets
- * @property {(options?: CallOptions) => Promise<void>} delete DELETE /v1/avatars/{id}
+ * @property {(options?: CallOptions) => Promise<void>} delete DELETE /v1/avatars/{id}; a 404 after a retried 503
+ *   or a lost answer resolves (the avatar is gone, perhaps by that attempt)
  */
 /**
  * A baked flow as float32 frames (POST /v1/flows/render with Accept: application/octet-stream).
@@ -334,6 +335,7 @@ export class AsymfaceClient {
   #retries;
   #backoffMs;
   #maxDelayMs;
+  #totalMs;
   #headers;
   #fetch;
   #apiKey;
@@ -345,6 +347,7 @@ export class AsymfaceClient {
    * @param {number} [options.retries] retries after a 503 or a network failure (2); 0 never retries
    * @param {number} [options.backoffMs] wait before the first retry, doubled each time, times 0.5..1 (250)
    * @param {number} [options.maxDelayMs] longest wait between attempts, also for Retry-After (4000)
+   * @param {number} [options.totalMs] no retry starts later than this after the first attempt (10000)
    * @param {Record<string, string>} [options.headers] sent with every request
    * @param {typeof fetch} [options.fetch] a fetch to use instead of the global one (tests, proxies)
    * @param {string} [options.apiKey] sent as `Authorization: Bearer` and in a stream's hello
@@ -356,6 +359,7 @@ export class AsymfaceClient {
     retries = 2,
     backoffMs = 250,
     maxDelayMs = 4000,
+    totalMs = 10_000,
     headers = {},
     fetch: fetchImpl,
   } = {}) {
@@ -364,6 +368,7 @@ export class AsymfaceClient {
     this.#retries = retries;
     this.#backoffMs = backoffMs;
     this.#maxDelayMs = maxDelayMs;
+    this.#totalMs = totalMs;
     this.#apiKey = apiKey;
     this.#headers = apiKey === undefined ? headers : { authorization: `Bearer ${apiKey}`, ...headers };
     // Called unbound, the global fetch throws "Illegal invocation" in browsers.
@@ -395,18 +400,27 @@ export class AsymfaceClient {
   }
 
   /**
-   * Send one call, retrying 503s and network failures (every v1 call is idempotent).
+   * Send one call, retrying 503s and network failures, at most `retries` times within `totalMs`.
+   *
+   * A 503 means "unknown": a write (PUT or DELETE /v1/avatars/...) may have been applied before the
+   * service lost its store's answer; so may a call whose answer was lost. Every v1 call is idempotent
+   * (PUT and DELETE end in the same state however often they land; the POSTs store nothing), so every
+   * call is retried; a non-idempotent call, were one added, must not be retried after a 503.
    * @template T
    * @param {string} method
    * @param {string} url
-   * @param {{body?: unknown, signal?: AbortSignal, read: (response: Response) => Promise<T>, answers?: number[], accept?: string}} call
-   *   `answers`: statuses besides 2xx that `read` reads as an answer, never retried
+   * @param {{body?: unknown, signal?: AbortSignal, read: (response: Response) => Promise<T>, answers?: number[], answersAfterUnknown?: number[], accept?: string}} call
+   *   `answers`: statuses besides 2xx that `read` reads as an answer, never retried;
+   *   `answersAfterUnknown`: statuses that are an answer once an earlier attempt may have been applied
+   *   (DELETE's 404: gone, perhaps by that attempt)
    * @returns {Promise<T>}
    */
-  async #send(method, url, { body, signal, read, answers = [], accept = "application/json, image/svg+xml" }) {
+  async #send(method, url, { body, signal, read, answers = [], answersAfterUnknown = [], accept = "application/json, image/svg+xml" }) {
     /** @type {Record<string, string>} */
     const headers = { accept, ...this.#headers };
     if (body !== undefined) headers["content-type"] = "application/json";
+    const started = Date.now();
+    let unknown = false; // an earlier attempt may have been applied: a 503, or a request sent and its answer lost
     for (let attempt = 0; ; attempt++) {
       signal?.throwIfAborted();
       const controller = new AbortController();
@@ -424,12 +438,17 @@ export class AsymfaceClient {
           body: body === undefined ? undefined : JSON.stringify(body),
           signal: controller.signal,
         });
-        if (response.ok || answers.includes(response.status)) return await read(response);
+        if (response.ok || answers.includes(response.status) || (unknown && answersAfterUnknown.includes(response.status))) {
+          return await read(response);
+        }
         error = await errorOf(response);
         if (response.status !== 503) throw error;
+        unknown = true;
       } catch (exc) {
         if (signal?.aborted) throw signal.reason;
         if (exc instanceof AsymfaceError) throw exc;
+        // A refused connection sent nothing; any other failure may have reached the service.
+        unknown ||= /** @type {any} */ (exc)?.cause?.code !== "ECONNREFUSED";
         error = controller.signal.reason === TIMEOUT
           ? new AsymfaceError(`no answer to ${method} ${url} within ${this.#timeoutMs} ms`, { code: "timeout", cause: exc })
           : new AsymfaceError(`${method} ${url} failed: ${describe(exc)}`, { code: "network_error", cause: exc });
@@ -437,12 +456,13 @@ export class AsymfaceClient {
         clearTimeout(timer);
         signal?.removeEventListener("abort", forward);
       }
-      if (attempt >= this.#retries) {
+      const wait = this.#delay(attempt, response);
+      if (attempt >= this.#retries || Date.now() - started + wait > this.#totalMs) {
         throw attempt > 0 && error.status === null
           ? new AsymfaceError(`${error.detail} (after ${attempt + 1} attempts)`, { code: error.code, cause: error.cause })
           : error;
       }
-      await sleep(this.#delay(attempt, response), signal);
+      await sleep(wait, signal);
     }
   }
 
@@ -565,7 +585,10 @@ export class AsymfaceClient {
       set: (target, { signal } = {}) => this.#json("PUT", path, { body: faceBody(target), signal }),
       play: (flow, { signal, ...options } = {}) => this.#json("PUT", `${path}/flow`, { body: { flow, ...options }, signal }),
       get: ({ at, outputs, signal } = {}) => this.#json("GET", path, { params: { at, outputs }, signal }),
-      delete: ({ signal } = {}) => this.#send("DELETE", this.#url(path), { signal, read: async () => undefined }),
+      // Idempotent in its end state: a retry that finds the avatar gone (404) after an attempt that may
+      // have deleted it resolves, as the first attempt would have.
+      delete: ({ signal } = {}) =>
+        this.#send("DELETE", this.#url(path), { signal, read: async () => undefined, answersAfterUnknown: [404] }),
     };
   }
 

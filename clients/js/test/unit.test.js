@@ -158,7 +158,7 @@ test("the caller's abort rejects with its reason and is not retried", async () =
 test("the caller's abort also ends the wait between attempts", { timeout: 10_000 }, async () => {
   const { calls, fetch } = script([UNAVAILABLE]);
   const controller = new AbortController();
-  const pending = fast(fetch, { backoffMs: 60_000, maxDelayMs: 60_000 }).health({ signal: controller.signal });
+  const pending = fast(fetch, { backoffMs: 60_000, maxDelayMs: 60_000, totalMs: 120_000 }).health({ signal: controller.signal });
   while (calls.length === 0) await new Promise((resolve) => setImmediate(resolve));
   controller.abort();
   assert.equal(/** @type {Error} */ (await rejection(pending)).name, "AbortError");
@@ -359,4 +359,47 @@ test("avatar handles and avatars() send the wire's requests", async () => {
   assert.deepEqual(JSON.parse(String(calls[0].init.body)), { left: { keyword: "sad" }, right: { vad: [0.8, 0.37, 0.41] }, transition_s: 2, ease: "linear" });
   assert.deepEqual(JSON.parse(String(calls[1].init.body)), { flow: { left: [{ t: 0, emotion: { keyword: "sad" } }] }, loop: true });
   assert.equal(/** @type {any} */ (calls[0].init.headers).authorization, "Bearer writer-key-1");
+});
+
+// --- writes: a 503 means "unknown", and PUT and DELETE are retried as the idempotent calls they are ---
+
+const HUB_DOWN = () => json(503, { error: "hub_unavailable", detail: "the avatar store is down" }, { "retry-after": "0" });
+const GONE = () => json(404, { error: "unknown_avatar", detail: "no live avatar 'a'" });
+const FACE = () => json(200, { id: "a", rev: 7 });
+const RESET = () => Object.assign(new TypeError("fetch failed"), { cause: { code: "ECONNRESET" } });
+
+test("set and play are retried after hub_unavailable with the same body", async () => {
+  const { calls, fetch } = script([HUB_DOWN, HUB_DOWN, FACE, HUB_DOWN, FACE]);
+  const avatar = fast(fetch, { backoffMs: 60_000, maxDelayMs: 60_000 }).avatar("a");
+  assert.equal((await avatar.set({ left: "sad" })).rev, 7);
+  assert.equal((await avatar.play({ left: [{ t: 0, emotion: { keyword: "sad" } }] })).rev, 7);
+  assert.deepEqual(
+    calls.map((c) => `${c.init.method} ${new URL(c.url).pathname}`),
+    [...Array(3).fill("PUT /v1/avatars/a"), ...Array(2).fill("PUT /v1/avatars/a/flow")],
+  );
+  assert.equal(calls[0].init.body, calls[2].init.body);
+});
+
+test("a delete retried after a 503 or a lost answer takes 404 as gone", async () => {
+  for (const first of [HUB_DOWN, RESET]) {
+    const { calls, fetch } = script([first, GONE]);
+    assert.equal(await fast(fetch).avatar("a").delete(), undefined);
+    assert.deepEqual(calls.map((c) => c.init.method), ["DELETE", "DELETE"]);
+  }
+});
+
+test("a delete's 404 is an error on the first attempt, after a refused connection, and for a get", async () => {
+  for (const steps of [[GONE], [REFUSED, GONE]]) {
+    const { fetch } = script(steps);
+    assert.equal((await rejection(fast(fetch).avatar("a").delete())).code, "unknown_avatar");
+  }
+  const { fetch } = script([HUB_DOWN, GONE]);
+  assert.equal((await rejection(fast(fetch).avatar("a").get())).status, 404);
+});
+
+test("no retry starts after totalMs, whatever the count", async () => {
+  const { calls, fetch } = script([UNAVAILABLE]);
+  const client = fast(fetch, { retries: 1000, backoffMs: 50, maxDelayMs: 50, totalMs: 300 });
+  assert.equal((await rejection(client.avatar("a").set({ left: "sad" }))).status, 503);
+  assert.ok(calls.length >= 2 && calls.length <= 14, `${calls.length} attempts`);
 });
