@@ -21,7 +21,12 @@ HubState = Literal["ready", "starting", "degraded"]
 
 
 class HubUnavailable(AsymfaceError):
-    """The shared store cannot take writes now (Redis unreachable); streaming goes on with the last state."""
+    """The shared store cannot take writes now (Redis unreachable); streaming goes on with the last state.
+
+    Raised by a write, it means "unknown": the store may have applied the write before its answer was
+    lost (never after the hub raised, see hub.redis). Writes are idempotent in their end state, so the
+    caller retries the same write (HTTP: 503 hub_unavailable with Retry-After).
+    """
 
     code = "hub_unavailable"
 
@@ -62,11 +67,11 @@ class Hub(ABC):
 
     @abstractmethod
     async def put(self, state: AvatarState) -> AvatarState:
-        """Store `state` under the next revision; HubUnavailable or stream.TooManyAvatars."""
+        """Store `state` under the next revision; HubUnavailable (applied or not) or stream.TooManyAvatars."""
 
     @abstractmethod
     async def delete(self, avatar_id: str) -> bool:
-        """Remove the avatar; False if it did not exist. HubUnavailable when the store is down."""
+        """Remove the avatar; False if it did not exist. HubUnavailable (removed or not) when the store fails."""
 
     @abstractmethod
     def status(self) -> HubStatus: ...

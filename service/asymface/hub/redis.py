@@ -6,7 +6,15 @@ asyncio + redis.asyncio; frames never cross Redis (each instance computes them f
   avatar_ttl_s; a write is one Lua script that assigns the revision, SETs the key and PUBLISHes the
   record on `{prefix}:changes`, so the order of the channel is the order of the writes. A delete
   publishes a tombstone. Revisions are Redis' clock in microseconds (kept increasing by a counter key),
-  so they keep growing across a Redis restart that loses the data.
+  so they keep growing across a Redis restart that loses the data: a retry always lands with a newer
+  revision than an original that landed before it (persisted: the counter key came back with it; lost:
+  the original went with the data, and every replica drops it when it reloads).
+- A 503 (HubUnavailable) on a write means "unknown": the script may have run before the connection
+  broke. It never runs after the 503, though: each write carries a fence, a deadline on Redis' clock
+  WRITE_FENCE_S after it was sent (estimated from the clock of the last reply, never later than the
+  real one), and a script that starts after it changes nothing. Without it a Redis that stalled (a
+  partition, a pause) would run the write it still holds when it resumes, after the client's retry and
+  the writes that followed, and roll the avatar back.
 - Every instance subscribes first, then loads every key (SCAN + MGET), replaces its replica with that
   snapshot and applies the buffered and following messages; a crowd keeps the newest revision of each
   avatar, so a message racing the snapshot cannot roll an avatar back.
@@ -21,6 +29,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections.abc import Awaitable
 from typing import Any, cast
 
@@ -29,6 +38,7 @@ import redis.asyncio as aioredis
 from redis.asyncio.retry import Retry
 from redis.backoff import NoBackoff
 from redis.exceptions import RedisError
+from redis.typing import EncodableT
 
 from ..stream.crowd import AvatarState, Crowd
 from ..stream.records import Tombstone, decode_record, encode_state
@@ -38,33 +48,41 @@ __all__ = ["RedisHub"]
 
 log = logging.getLogger("asymface.hub")
 
-# KEYS: avatar key, revision key. ARGV: record without rev ('{"id":...}'), TTL ms, channel.
+# Both scripts return {rev, Redis' clock in µs}; rev is -1 when the fence (Redis µs) had passed.
+# KEYS: avatar key, revision key. ARGV: record without rev ('{"id":...}'), TTL ms, channel, fence.
 _PUT = """
 local t = redis.call('TIME')
 local now = tonumber(t[1]) * 1000000 + tonumber(t[2])
+local clock = string.format('%.0f', now)
+if now > tonumber(ARGV[4]) then return {'-1', clock} end
 local last = tonumber(redis.call('GET', KEYS[2]) or '0')
 local rev = string.format('%.0f', math.max(now, last + 1))
 redis.call('SET', KEYS[2], rev)
 local record = '{"rev":' .. rev .. ',' .. string.sub(ARGV[1], 2)
 redis.call('SET', KEYS[1], record, 'PX', ARGV[2])
 redis.call('PUBLISH', ARGV[3], record)
-return rev
+return {rev, clock}
 """
-# KEYS: avatar key, revision key. ARGV: id as a JSON string, channel. Returns the rev, or 0.
+# KEYS: avatar key, revision key. ARGV: id as a JSON string, channel, fence. rev 0: no such avatar.
 _DELETE = """
-if redis.call('DEL', KEYS[1]) == 0 then return 0 end
 local t = redis.call('TIME')
 local now = tonumber(t[1]) * 1000000 + tonumber(t[2])
+local clock = string.format('%.0f', now)
+if now > tonumber(ARGV[3]) then return {'-1', clock} end
+if redis.call('DEL', KEYS[1]) == 0 then return {'0', clock} end
 local last = tonumber(redis.call('GET', KEYS[2]) or '0')
 local rev = string.format('%.0f', math.max(now, last + 1))
 redis.call('SET', KEYS[2], rev)
 redis.call('PUBLISH', ARGV[2], '{"rev":' .. rev .. ',"id":' .. ARGV[1] .. ',"deleted":true}')
-return rev
+return {rev, clock}
 """
 
 #: Seconds: connect and command timeouts (a write fails within about this when Redis hangs).
 CONNECT_TIMEOUT_S = 1.0
 COMMAND_TIMEOUT_S = 2.0
+#: Seconds after sending within which a write's script must start, or it does nothing; below
+#: COMMAND_TIMEOUT_S, so a write the hub gave up on (503) can no longer land.
+WRITE_FENCE_S = 1.0
 #: First wait before a reconnect, doubled after each failure up to reconnect_max_s.
 FIRST_BACKOFF_S = 0.05
 #: Keys per SCAN step and per MGET while loading the snapshot.
@@ -90,6 +108,9 @@ class RedisHub(Hub):
         self._detail = "connecting to Redis"
         self._task: asyncio.Task[None] | None = None
         self.reconnects = 0  # successful (re)loads after the first, for tests and /readyz
+        # Redis' clock minus time.monotonic(), in µs: from the last reply, so never above the truth
+        # (the reply left Redis before it arrived); the fences are computed from it.
+        self._clock_offset_us = 0.0
 
     def key(self, avatar_id: str) -> str:
         return f"{self._prefix}:avatar:{avatar_id}"
@@ -135,6 +156,8 @@ class RedisHub(Hub):
             try:
                 async with client.pubsub(ignore_subscribe_messages=True) as pubsub:
                     await pubsub.subscribe(self._channel)
+                    seconds, micros = await client.time()
+                    self._observe_clock(seconds * 1_000_000 + micros)
                     self.crowd.replace(await self._snapshot(client))
                     self._client = client
                     self._state, self._detail = "ready", ""
@@ -214,6 +237,25 @@ class RedisHub(Hub):
 
     # --- writes -------------------------------------------------------------------------------------
 
+    def _observe_clock(self, redis_us: int) -> None:
+        """Note Redis' clock (µs) as a reply just brought it."""
+        self._clock_offset_us = redis_us - time.monotonic() * 1e6
+
+    def _fence(self) -> str:
+        """The deadline on Redis' clock (µs) of a write sent now."""
+        return f"{time.monotonic() * 1e6 + self._clock_offset_us + WRITE_FENCE_S * 1e6:.0f}"
+
+    async def _run(self, client: aioredis.Redis, script: str, what: str, *args: EncodableT) -> int:
+        """Run a write script; its revision (0: nothing to delete). HubUnavailable when Redis fails or was late."""
+        try:
+            rev, clock = await cast(Awaitable[list[bytes]], client.eval(script, 2, *args, self._fence()))
+        except (RedisError, OSError) as exc:
+            raise HubUnavailable(f"the avatar store (Redis) failed the {what} ({type(exc).__name__})") from None
+        self._observe_clock(int(clock))
+        if int(rev) < 0:
+            raise HubUnavailable(f"the avatar store (Redis) was too slow to take the {what}; it was not applied")
+        return int(rev)
+
     def _ready_client(self) -> aioredis.Redis:
         if self._client is None or self._state != "ready":
             raise HubUnavailable("the avatar store (Redis) is unreachable; streaming goes on, writes are refused")
@@ -223,35 +265,17 @@ class RedisHub(Hub):
         client = self._ready_client()
         self.crowd.check_room(state.id)
         ttl_ms = max(1, round(self.ttl_s * 1000))
-        try:
-            rev = await cast(
-                Awaitable[bytes],
-                client.eval(
-                    _PUT,
-                    2,
-                    self.key(state.id),
-                    self._rev_key,
-                    encode_state(state, with_rev=False),
-                    ttl_ms,
-                    self._channel,
-                ),
-            )
-        except (RedisError, OSError) as exc:
-            raise HubUnavailable(f"the avatar store (Redis) failed the write ({type(exc).__name__})") from None
-        return self._apply(state, int(rev))
+        record = encode_state(state, with_rev=False)
+        rev = await self._run(client, _PUT, "write", self.key(state.id), self._rev_key, record, ttl_ms, self._channel)
+        return self._apply(state, rev)
 
     async def delete(self, avatar_id: str) -> bool:
         client = self._ready_client()
-        try:
-            rev = await cast(
-                Awaitable[bytes | int],
-                client.eval(_DELETE, 2, self.key(avatar_id), self._rev_key, orjson.dumps(avatar_id), self._channel),
-            )
-        except (RedisError, OSError) as exc:
-            raise HubUnavailable(f"the avatar store (Redis) failed the delete ({type(exc).__name__})") from None
-        if int(rev) == 0:
+        args = (self.key(avatar_id), self._rev_key, orjson.dumps(avatar_id), self._channel)
+        rev = await self._run(client, _DELETE, "delete", *args)
+        if rev == 0:
             # Not in Redis (expired there, or lost): a replica still holding it is stale.
             self.crowd.remove(avatar_id)
             return False
-        self.crowd.remove(avatar_id, int(rev))
+        self.crowd.remove(avatar_id, rev)
         return True
