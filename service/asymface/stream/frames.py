@@ -159,11 +159,28 @@ def decode_binary(data: bytes) -> BinaryFrame:
     return BinaryFrame(seq, t, flags, skipped, records["index"].copy(), records["fpa"].reshape(count, 2, 12).copy())
 
 
+#: Avatars per orjson call when json_avatars encodes a large frame (a few ms of GIL each).
+JSON_CHUNK = 2000
+
+
 def json_avatars(ids: Sequence[str], fpa: np.ndarray, outputs: Sequence[Mapping[str, Any]] | None = None) -> bytes:
     """The `avatars` object of a JSON frame: {id: {left: [12], right: [12]}}; fpa (n, 2, 12) float64.
 
     With `outputs` (one {target: value} per avatar, stream.outputs), each avatar also has "outputs".
     """
+    n = len(ids)
+    if n > JSON_CHUNK:
+        # In chunks, so that no one C call (tolist, dumps) holds the GIL for long when a worker thread encodes a
+        # large frame beside the event loop; the pieces join into exactly the bytes of one dumps.
+        parts = [
+            json_avatars(
+                ids[i : i + JSON_CHUNK],
+                fpa[i : i + JSON_CHUNK],
+                None if outputs is None else outputs[i : i + JSON_CHUNK],
+            )
+            for i in range(0, n, JSON_CHUNK)
+        ]
+        return b"{" + b",".join(part[1:-1] for part in parts) + b"}"
     if outputs is None:
         return orjson.dumps({i: {"left": side[0], "right": side[1]} for i, side in zip(ids, fpa.tolist(), strict=True)})
     return orjson.dumps(

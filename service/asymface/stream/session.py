@@ -31,6 +31,16 @@ Readings made here:
   changes_only an avatar counts as changed when its face or its layering changed.
 - Idle: a session with nothing subscribed that has received nothing for idle_timeout_s closes (1000).
   With keys required, the first message must be a hello with a valid read key, else it closes (1008).
+- Hello deadline: a session that has not had a valid hello within hello_timeout_s of its start closes
+  (1008), so sockets that never speak free their connection slot (with keys or without: every client
+  of the protocol starts with a hello).
+- Large JSON frames: encoding the `avatars` object costs about as much per avatar as computing the face,
+  so a frame of more than `Limits.inline_json_avatars` avatars (or a resting payload of more than
+  INLINE_JSON_BYTES) is not encoded inside advance(): advance() returns a FrameJob in its place, which
+  the driver runs in a worker thread (it holds its own copies: ids, faces, payload) and hands back to
+  finish(), which keeps the payload for the resting path and returns the frame's text. Such a session
+  spends its own ticks on its frames: the driver calls advance() again only after the job's frame is
+  sent, and the ticks passed meanwhile count in `skipped`.
 """
 
 from __future__ import annotations
@@ -81,11 +91,13 @@ from .protocol import (
     server_message,
 )
 
-__all__ = ["EARLY_S", "FaceMemo", "Limits", "StreamSession", "TooManySubscriptions"]
+__all__ = ["EARLY_S", "INLINE_JSON_BYTES", "FaceMemo", "FrameJob", "Limits", "StreamSession", "TooManySubscriptions"]
 
 #: Seconds before a deadline at which advance() already serves it: event-loop timers fire to the
 #: millisecond, sometimes just before the time asked, and waking again for the last microseconds wastes CPU.
 EARLY_S = 0.001
+#: A resting JSON payload larger than this is joined to its header in the driver's worker thread, not in advance().
+INLINE_JSON_BYTES = 1 << 18
 
 _pack_header = HEADER.pack
 
@@ -117,6 +129,39 @@ class Limits:
     max_keyframes: int = MAX_KEYFRAMES
     max_flow_seconds: float = MAX_SECONDS
     max_pending_replies: int = 64
+    hello_timeout_s: float = 5.0
+    #: Full or changes_only JSON frames of more avatars than this are encoded off the loop (a FrameJob).
+    inline_json_avatars: int = 1000
+
+
+class FrameJob:
+    """A JSON frame to encode in a worker thread: run() there, then StreamSession.finish(job, result).
+
+    Holds only its own data (ids, faces, outputs, or an encoded payload), so run() reads nothing the
+    session or the crowd may change meanwhile.
+    """
+
+    __slots__ = ("_build", "keep", "payload", "seq", "skipped", "t")
+
+    def __init__(
+        self,
+        seq: int,
+        t: float,
+        skipped: int,
+        build: Callable[[], bytes] | None,
+        payload: bytes = b"",
+        keep: tuple[tuple[int, int, int], float, int, tuple[str, ...] | None] | None = None,
+    ) -> None:
+        self.seq, self.t, self.skipped = seq, t, skipped
+        self._build = build
+        self.payload = payload
+        #: (rest key, rest_from, count, memo key) when the payload may serve the resting path and the memo.
+        self.keep = keep
+
+    def run(self) -> tuple[bytes, str]:
+        """The encoded `avatars` object and the whole frame's text (thread-safe)."""
+        payload = self._build() if self._build is not None else self.payload
+        return payload, json_frame(self.seq, self.t, payload, skipped=self.skipped)
 
 
 class FaceMemo:
@@ -216,6 +261,8 @@ class StreamSession:
         self._last: np.ndarray | None = None  # (S, 24) float32 last sent, for changes_only
         self._prev_t = now
         self._active = now
+        self._hello_by: float | None = now + self.limits.hello_timeout_s  # None once a hello was applied
+        self._held_until = -math.inf  # no frame before this (hold): the driver paces a session by its frames' cost
         self._tokens = float(self.limits.message_burst)
         self._token_t = now
         self._self_rev = 0
@@ -251,8 +298,12 @@ class StreamSession:
 
     # --- input --------------------------------------------------------------------------------------
 
-    def receive(self, data: str | bytes, now: float) -> None:
-        """Take one client message received at `now`: replies queue for advance(), or `close` is set."""
+    def receive(self, data: str | bytes, now: float, parsed: Command | AsymfaceError | None = None) -> None:
+        """Take one client message received at `now`: replies queue for advance(), or `close` is set.
+
+        `parsed`: what protocol.parse_message(data, limits.max_message_bytes) returned or raised, when the
+        driver parsed a large message in a worker thread.
+        """
         if self.close is not None:
             return
         if len(self._outbox) >= self.limits.max_pending_replies:
@@ -268,7 +319,12 @@ class StreamSession:
             return
         self._tokens -= 1.0
         try:
-            command = parse_message(data, self.limits.max_message_bytes)
+            if parsed is None:
+                command = parse_message(data, self.limits.max_message_bytes)
+            elif isinstance(parsed, AsymfaceError):
+                raise parsed
+            else:
+                command = parsed
         except ProtocolViolation as exc:
             self.close = exc.close
             return
@@ -296,6 +352,7 @@ class StreamSession:
             self.push = command.push
             self.outputs, self.regions, self.speaking = plan, command.regions, command.speaking
             self._next = math.floor(now * self.fps) + 1
+            self._hello_by = None
             self._restart()
             self._outbox.append(
                 server_message(
@@ -406,30 +463,54 @@ class StreamSession:
 
     def next_deadline(self) -> float | None:
         """When advance() has something to do next (-inf: now); None: only a message can change that."""
-        if self._outbox or self.close is not None or self._due or self._push:
+        if self._outbox or self.close is not None:
             return -math.inf
         if self._streaming:
-            return self._t0 + self._next / self.fps
-        return self._active + self.limits.idle_timeout_s
+            tick = -math.inf if self._due or self._push else self._t0 + self._next / self.fps
+            deadline = max(tick, self._held_until)
+        else:
+            deadline = self._active + self.limits.idle_timeout_s
+        return deadline if self._hello_by is None else min(deadline, self._hello_by)
 
-    def advance(self, now: float) -> list[str | bytes]:
+    @property
+    def tick_deadline(self) -> float:
+        """The time of the next tick on the grid."""
+        return self._t0 + self._next / self.fps
+
+    def hold(self, until: float) -> None:
+        """Send no frame before `until` (replies still go out); the ticks passed meanwhile count in `skipped`.
+        The driver holds a session whose frames are large for as long as sending one costs the loop, so a
+        big subscriber's frame rate falls with its size instead of the loop's time for everyone else."""
+        self._held_until = until
+
+    @property
+    def replies_pending(self) -> bool:
+        """True while replies to received messages wait for advance() (the driver sends them before reading on)."""
+        return bool(self._outbox)
+
+    def advance(self, now: float) -> list[str | bytes | FrameJob]:
         """The messages to send at `now`: queued replies, then at most one frame, then `ended` messages.
 
         Text messages are str, binary frames bytes. Check `close` afterwards. A call up to EARLY_S before
         a deadline serves it (timers round to the millisecond), so a driver never spins toward a deadline.
         """
         if self._outbox:
-            out: list[str | bytes] = list(self._outbox)
+            out: list[str | bytes | FrameJob] = list(self._outbox)
             self._outbox.clear()
         else:
             out = []
         if self.close is not None:
+            return out
+        if self._hello_by is not None and now >= self._hello_by:
+            self.close = Close(CLOSE_POLICY, f"no hello within {self.limits.hello_timeout_s:g} s")
             return out
         now += EARLY_S
         if not self._streaming:
             self._push = False
             if now >= self._active + self.limits.idle_timeout_s:
                 self.close = Close(CLOSE_NORMAL, "idle timeout")
+            return out
+        if now < self._held_until:
             return out
         fps, t0, nxt = self.fps, self._t0, self._next
         if self._due or self._push:
@@ -471,7 +552,19 @@ class StreamSession:
     def _views(self) -> list[View]:
         return [self._shared, self._self] if SELF in self._own else [self._shared]
 
-    def _frame(self, t: float) -> str | bytes | None:
+    def finish(self, job: FrameJob, result: tuple[bytes, str]) -> str:
+        """The text of a FrameJob's frame, from job.run()'s result; keeps its payload for the resting path if
+        nothing changed meanwhile (the same subscription, encoding and crowd versions)."""
+        payload, text = result
+        if job.keep is not None:
+            key, rest_from, count, shared = job.keep
+            if key == (self.crowd.version, self._own.version, self._epoch):
+                self._keep(key, job.t, rest_from, payload, -1)
+            if shared is not None and self._memo is not None:
+                self._memo.put_part(job.t, key[0], shared, False, (payload, count, rest_from))
+        return text
+
+    def _frame(self, t: float) -> str | bytes | FrameJob | None:
         key = (self.crowd.version, self._own.version, self._epoch)
         resting = key == self._rest_key and t >= self._rest_from
         seq, skipped = self.frames, self._pending_skips
@@ -529,8 +622,16 @@ class StreamSession:
                     return encode_binary(seq, t, index, faces, flags=FLAG_CHANGES_ONLY, skipped=skipped)
                 ids = self.avatars
                 picked = [ids[i] for i in index.tolist()]
-                rendered = None if plan is None or weights is None else plan.render(fpa[index], weights[index])
-                return json_frame(seq, t, json_avatars(picked, fpa[index], rendered), skipped=skipped)
+                changed, changed_weights = fpa[index], None if weights is None else weights[index]
+
+                def build() -> bytes:
+                    if plan is None or changed_weights is None:
+                        return json_avatars(picked, changed)
+                    return json_avatars(picked, changed, plan.render(changed, changed_weights))
+
+                if len(picked) > self.limits.inline_json_avatars:
+                    return FrameJob(seq, t, skipped, build)
+                return json_frame(seq, t, build(), skipped=skipped)
             rest_from = max((v.settled_from() for v in views), default=-math.inf)
             if binary:
                 self.frames += 1
@@ -547,12 +648,25 @@ class StreamSession:
                 else:
                     self._rest_key = None
                 return frame
+            if n > self.limits.inline_json_avatars:
+                self.frames += 1
+                self._pending_skips = 0
+                self._rest_key = None
+                ids, mine = self.avatars, weights
+
+                def build_full() -> bytes:
+                    return json_avatars(ids, fpa, None if plan is None else plan.render(fpa, mine))
+
+                keep = (key, rest_from, n, shared if memo is not None else None)
+                return FrameJob(seq, t, skipped, build_full, keep=keep)
             payload = json_avatars(self.avatars, fpa, None if plan is None else plan.render(fpa, weights))
             if memo is not None and shared is not None:
                 memo.put_part(t, self.crowd.version, shared, False, (payload, n, rest_from))
             self._keep(key, t, rest_from, payload, -1)
         self.frames += 1
         self._pending_skips = 0
+        if len(payload) > INLINE_JSON_BYTES:
+            return FrameJob(seq, t, skipped, None, payload)
         return json_frame(seq, t, payload, skipped=skipped)
 
     def _keep(self, key: tuple[int, int, int], t: float, rest_from: float, payload: bytes, count: int) -> None:
