@@ -25,6 +25,7 @@ from ..core.errors import (
     LexiconError,
     UnknownKeyword,
     UnknownTarget,
+    shown,
 )
 from ..hub.base import HubUnavailable
 from ..stream.crowd import TooManyAvatars, UnknownAvatar
@@ -93,8 +94,7 @@ def error_response(
 
 
 def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    return shown(value, 80)
 
 
 def _location(loc: Sequence[int | str]) -> str:

@@ -13,11 +13,67 @@ No I/O and no framework imports here. The tree::
      +-- UnknownKeyword            a keyword absent from the lexicon (carries suggestions)
      +-- UnknownTarget             a retargeting target no profile defines
      +-- LexiconError              a lexicon file that cannot be read or parsed
+
+A message that shows a value the caller sent shows it through `shown` (and a field name taken from the
+caller's keys through `shown_key`): a JSON document may nest 1024 levels deep and weigh a mebibyte, and a
+plain repr of it recurses that deep (RecursionError while building the error) and echoes all of it.
 """
 
 from __future__ import annotations
 
+import reprlib
 from collections.abc import Sequence
+from itertools import islice
+from typing import Any
+
+#: Longest `shown` text, characters (a repr past it is cut and ends with "...").
+SHOWN_CHARS = 60
+#: Longest field name `shown_key` passes as it is.
+SHOWN_KEY_CHARS = 40
+
+
+class _Bounded(reprlib.Repr):
+    """reprlib's bounded repr, with dicts in the order sent (reprlib sorts their keys)."""
+
+    def repr_dict(self, x: dict[Any, Any], level: int) -> str:
+        if not x:
+            return "{}"
+        if level <= 0:
+            return "{" + self.fillvalue + "}"
+        pieces = [f"{self.repr1(k, level - 1)}: {self.repr1(v, level - 1)}" for k, v in islice(x.items(), self.maxdict)]
+        if len(x) > self.maxdict:
+            pieces.append(self.fillvalue)
+        return "{" + ", ".join(pieces) + "}"
+
+
+# Three levels and a few items each: enough to recognise the value, and a repr recurses at most three deep
+# whatever the input (a JSON document may nest 1024 levels).
+_REPR = _Bounded()
+_REPR.maxlevel = 3
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxarray = _REPR.maxset = _REPR.maxfrozenset = _REPR.maxdeque = 6
+_REPR.maxdict = 4
+_REPR.maxstring = 50
+_REPR.maxlong = 40
+_REPR.maxother = SHOWN_CHARS
+
+
+def shown(value: object, limit: int = SHOWN_CHARS) -> str:
+    """The repr of a value the caller sent, for an error message: at most `limit` characters, never raises.
+
+    The repr of a scalar is repr's (`1.7`, `'glee'`, `None`); containers show three levels and a few items,
+    long strings and numbers are cut in the middle, and anything longer than `limit` ends with "...".
+    """
+    try:
+        text = _REPR.repr(value)
+    except Exception:  # a repr that raises (reprlib guards only objects it does not know)
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def shown_key(key: object) -> str:
+    """A field name from the caller's keys, for a path in a message: as it is when short, else cut with "..."."""
+    name = key if isinstance(key, str) else shown(key)
+    return name if len(name) <= SHOWN_KEY_CHARS else name[: SHOWN_KEY_CHARS - 3] + "..."
 
 
 class AsymfaceError(Exception):
@@ -42,7 +98,7 @@ class InvalidVad(InvalidInput):
     def __init__(self, field: str, value: object, detail: str | None = None) -> None:
         self.field = field
         self.value = value
-        super().__init__(detail or f"{field} must be a finite number within [-1, 1], got {value!r}")
+        super().__init__(detail or f"{field} must be a finite number within [-1, 1], got {shown(value)}")
 
 
 class InvalidParameter(InvalidInput):
@@ -52,7 +108,7 @@ class InvalidParameter(InvalidInput):
         self.field = field
         self.value = value
         self.reason = detail
-        super().__init__(f"{field} {detail}, got {value!r}")
+        super().__init__(f"{field} {detail}, got {shown(value)}")
 
     def within(self, prefix: str) -> InvalidParameter:
         """The same error with its field placed under `prefix` (e.g. "outputs[0]" + "target")."""
@@ -82,7 +138,7 @@ class UnknownKeyword(AsymfaceError):
         self.keyword = keyword
         self.suggestions = list(suggestions)
         hint = f" (did you mean {', '.join(repr(s) for s in self.suggestions)}?)" if self.suggestions else ""
-        super().__init__(f"unknown keyword {keyword!r}{hint}")
+        super().__init__(f"unknown keyword {shown(keyword)}{hint}")
 
 
 class UnknownTarget(AsymfaceError):
@@ -93,7 +149,7 @@ class UnknownTarget(AsymfaceError):
     def __init__(self, field: str, target: str, known: Sequence[str]) -> None:
         self.field = field
         self.target = target
-        super().__init__(f"{field}: unknown target {target!r}; known targets: {', '.join(known)}")
+        super().__init__(f"{field}: unknown target {shown(target)}; known targets: {', '.join(known)}")
 
 
 class LexiconError(AsymfaceError):

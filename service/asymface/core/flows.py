@@ -65,7 +65,7 @@ from .asymmetry import (
     check_range,
     compose,
 )
-from .errors import InvalidFlow, InvalidParameter, UnknownKeyword
+from .errors import InvalidFlow, InvalidParameter, UnknownKeyword, shown
 from .mapping import check_beta
 
 __all__ = [
@@ -757,7 +757,7 @@ class _Parser:
         )
         loop = f.get("loop", False)
         if not isinstance(loop, bool):
-            raise InvalidFlow(f"loop must be true or false, got {loop!r}")
+            raise InvalidFlow(f"loop must be true or false, got {shown(loop)}")
         return Flow(left, right, bias, inter, loop)
 
     # VAD tracks
@@ -822,7 +822,7 @@ class _Parser:
 
     def keyword(self, raw: object, path: str) -> tuple[float, float, float]:
         if not isinstance(raw, str) or not raw.strip():
-            raise InvalidFlow(f"{path} must be a non-empty string, got {raw!r}")
+            raise InvalidFlow(f"{path} must be a non-empty string, got {shown(raw)}")
         if raw not in self.resolved:
             try:
                 vad = self.resolve(raw)
@@ -830,13 +830,13 @@ class _Parser:
                 exc.add_note(f"in the flow at {path}")
                 raise
             if len(vad) != 3 or not all(-1.0 <= float(x) <= 1.0 for x in vad):
-                raise InvalidFlow(f"{path} {raw!r} resolves to {vad!r}, which is not a VAD point in [-1, 1]^3")
+                raise InvalidFlow(f"{path} {shown(raw)} resolves to {vad!r}, which is not a VAD point in [-1, 1]^3")
             self.resolved[raw] = (float(vad[0]), float(vad[1]), float(vad[2]))
         return self.resolved[raw]
 
     def vad(self, raw: object, path: str) -> tuple[float, float, float]:
         if not isinstance(raw, Sequence) or isinstance(raw, str) or len(raw) != 3:
-            raise InvalidFlow(f"{path} must be [valence, arousal, dominance], got {raw!r}")
+            raise InvalidFlow(f"{path} must be [valence, arousal, dominance], got {shown(raw)}")
         v, a, d = (self.within(x, f"{path}[{i}]", _UNIT) for i, x in enumerate(raw))
         return (v, a, d)
 
@@ -864,10 +864,10 @@ class _Parser:
     ) -> dict[str, object]:
         """The present (non-None) fields of a JSON object, after rejecting unknown and missing ones."""
         if not isinstance(raw, Mapping):
-            raise InvalidFlow(f"{path} must be an object, got {raw!r}")
+            raise InvalidFlow(f"{path} must be an object, got {shown(raw)}")
         unknown = [key for key in raw if key not in allowed]
         if unknown:
-            raise InvalidFlow(f"{path} has unknown field {unknown[0]!r}; expected {', '.join(allowed)}")
+            raise InvalidFlow(f"{path} has unknown field {shown(unknown[0])}; expected {', '.join(allowed)}")
         present = {str(key): value for key, value in raw.items() if value is not None}
         for key in required:
             if key not in present:
@@ -876,7 +876,7 @@ class _Parser:
 
     def items(self, raw: object, path: str, what: str) -> Sequence[object]:
         if not isinstance(raw, Sequence) or isinstance(raw, str | bytes):
-            raise InvalidFlow(f"{path} must be a list of {what}s, got {raw!r}")
+            raise InvalidFlow(f"{path} must be a list of {what}s, got {shown(raw)}")
         if not raw:
             raise InvalidFlow(f"{path} must hold at least one {what}, got []")
         if len(raw) > self.max_keyframes:
@@ -887,12 +887,12 @@ class _Parser:
         if raw is None:
             return _EASE_CODES[DEFAULT_EASE]
         if not isinstance(raw, str) or raw not in _EASE_CODES:
-            raise InvalidFlow(f"{path} must be one of {', '.join(EASES)}, got {raw!r}")
+            raise InvalidFlow(f"{path} must be one of {', '.join(EASES)}, got {shown(raw)}")
         return _EASE_CODES[raw]
 
     def number(self, raw: object, path: str) -> float:
         if isinstance(raw, bool) or not isinstance(raw, numbers.Real):
-            raise InvalidFlow(f"{path} must be a number, got {raw!r}")
+            raise InvalidFlow(f"{path} must be a number, got {shown(raw)}")
         value = float(raw)
         if not math.isfinite(value):
             raise InvalidFlow(f"{path} must be finite, got {value!r}")

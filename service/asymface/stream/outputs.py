@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.errors import InvalidParameter, UnknownTarget
+from ..core.errors import InvalidParameter, UnknownTarget, shown_key
 from ..core.parts import FPA_COUNT
 from ..core.retarget import (
     ARKIT_BLENDSHAPES,
@@ -110,7 +110,7 @@ def parse_outputs(raw: object, path: str = "outputs") -> tuple[Output, ...]:
         for key in fields:
             if key not in allowed:
                 raise InvalidParameter(
-                    f"{where}.{key}", fields[key], f"is not an option; options: {', '.join(allowed)}"
+                    f"{where}.{shown_key(key)}", fields[key], f"is not an option; options: {', '.join(allowed)}"
                 )
         out.append(Output(target, tuple(fields.items())))
     return tuple(out)
@@ -122,7 +122,9 @@ def parse_regions(raw: object, path: str = "regions") -> Regions4:
         raise InvalidParameter(path, raw, f"must be an object with weights for {', '.join(REGIONS)}")
     for key in raw:
         if key not in REGIONS:
-            raise InvalidParameter(f"{path}.{key}", raw[key], f"is not a region (one of {', '.join(REGIONS)})")
+            raise InvalidParameter(
+                f"{path}.{shown_key(key)}", raw[key], f"is not a region (one of {', '.join(REGIONS)})"
+            )
     values = []
     for name in REGIONS:
         value = raw.get(name)

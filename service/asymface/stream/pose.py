@@ -46,7 +46,7 @@ from ..core.asymmetry import (
     compose,
     edit,
 )
-from ..core.errors import InvalidParameter, InvalidVad, UnknownKeyword
+from ..core.errors import InvalidParameter, InvalidVad, UnknownKeyword, shown, shown_key
 from ..core.flows import DEFAULT_EASE, EASES
 from ..core.mapping import predict
 from ..core.parts import SYMMETRIC
@@ -274,13 +274,15 @@ def _emotion(raw: object, path: str, resolve: Resolver) -> tuple[tuple[float, fl
         raw_vad = f["vad"]
         if not isinstance(raw_vad, list | tuple) or len(raw_vad) != 3:
             raise InvalidVad(
-                f"{path}.vad", raw_vad, f"{path}.vad must be [valence, arousal, dominance], got {raw_vad!r}"
+                f"{path}.vad", raw_vad, f"{path}.vad must be [valence, arousal, dominance], got {shown(raw_vad)}"
             )
         for i, x in enumerate(raw_vad):
             axis = ("valence", "arousal", "dominance")[i]
             if not _is_number(x) or not -1.0 <= float(x) <= 1.0:
                 raise InvalidVad(
-                    f"{path}.vad.{axis}", x, f"{path}.vad: {axis} must be a finite number within [-1, 1], got {x!r}"
+                    f"{path}.vad.{axis}",
+                    x,
+                    f"{path}.vad: {axis} must be a finite number within [-1, 1], got {shown(x)}",
                 )
         base = (float(raw_vad[0]), float(raw_vad[1]), float(raw_vad[2]))
     return base, _edits(f, path)
@@ -296,7 +298,9 @@ def _fields(raw: object, path: str, allowed: tuple[str, ...], required: tuple[st
         raise InvalidParameter(path, raw, "must be an object")
     for key in raw:
         if key not in allowed:
-            raise InvalidParameter(f"{path}.{key}", raw[key], f"is not a field; expected {', '.join(allowed)}")
+            raise InvalidParameter(
+                f"{path}.{shown_key(key)}", raw[key], f"is not a field; expected {', '.join(allowed)}"
+            )
     present = {str(k): v for k, v in raw.items() if v is not None}
     for key in required:
         if key not in present:

@@ -26,7 +26,7 @@ from typing import Any, Literal, TypeVar
 
 import orjson
 
-from ..core.errors import AsymfaceError, InvalidInput, UnknownKeyword
+from ..core.errors import AsymfaceError, InvalidInput, UnknownKeyword, shown, shown_key
 from .crowd import check_avatar_id
 from .outputs import Output, Regions4, parse_outputs, parse_regions
 
@@ -180,15 +180,15 @@ def parse_message(data: str | bytes, max_bytes: int) -> Command:
     except orjson.JSONDecodeError as exc:
         raise ProtocolViolation(CLOSE_UNSUPPORTED, f"malformed JSON: {exc}"[:120]) from None
     if not isinstance(doc, dict):
-        raise InvalidMessage(f"a message must be a JSON object with a type, got {_short(doc)}")
+        raise InvalidMessage(f"a message must be a JSON object with a type, got {shown(doc)}")
     kind = doc.get("type")
-    if kind not in _FIELDS:
-        raise InvalidMessage(f"type must be one of {', '.join(CLIENT_TYPES)}, got {_short(kind)}")
+    if not isinstance(kind, str) or kind not in _FIELDS:  # a list or an object is not even hashable
+        raise InvalidMessage(f"type must be one of {', '.join(CLIENT_TYPES)}, got {shown(kind)}")
     allowed = _FIELDS[kind]
     for name in doc:
         if name != "type" and name not in allowed:
             expected = ", ".join(allowed) or "no other field"
-            raise InvalidMessage(f"{kind}.{name} is not a field of {kind}; expected {expected}")
+            raise InvalidMessage(f"{kind}.{shown_key(name)} is not a field of {kind}; expected {expected}")
     f = {k: v for k, v in doc.items() if v is not None and k != "type"}
     if kind == "hello":
         encoding = _choice(f.get("encoding", "json"), "hello.encoding", ("json", "binary"))
@@ -217,7 +217,7 @@ def parse_message(data: str | bytes, max_bytes: int) -> Command:
     if kind == "play":
         flow = f.get("flow")
         if not isinstance(flow, dict):
-            raise InvalidMessage(f"play.flow must be a flow object, got {_short(flow)}")
+            raise InvalidMessage(f"play.flow must be a flow object, got {shown(flow)}")
         loop = f.get("loop")
         return Play(
             flow=flow,
@@ -255,26 +255,21 @@ def _structure(parse: Callable[[object, str], _T], raw: object, path: str) -> _T
         raise InvalidMessage(exc.detail) from None
 
 
-def _short(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
 def _int(raw: object, path: str, low: int, high: int) -> int:
     if not isinstance(raw, int) or isinstance(raw, bool) or not low <= raw <= high:
-        raise InvalidMessage(f"{path} must be an integer within [{low}, {high}], got {_short(raw)}")
+        raise InvalidMessage(f"{path} must be an integer within [{low}, {high}], got {shown(raw)}")
     return raw
 
 
 def _bool(raw: object, path: str) -> bool:
     if not isinstance(raw, bool):
-        raise InvalidMessage(f"{path} must be true or false, got {_short(raw)}")
+        raise InvalidMessage(f"{path} must be true or false, got {shown(raw)}")
     return raw
 
 
 def _choice(raw: object, path: str, choices: Sequence[str]) -> str:
     if not isinstance(raw, str) or raw not in choices:
-        raise InvalidMessage(f"{path} must be one of {', '.join(choices)}, got {_short(raw)}")
+        raise InvalidMessage(f"{path} must be one of {', '.join(choices)}, got {shown(raw)}")
     return raw
 
 
@@ -288,7 +283,7 @@ def _key(raw: object) -> str | None:
 
 def _ids(raw: object, path: str) -> tuple[str, ...]:
     if not isinstance(raw, list):
-        raise InvalidMessage(f"{path} must be a list of avatar ids, got {_short(raw)}")
+        raise InvalidMessage(f"{path} must be a list of avatar ids, got {shown(raw)}")
     for i, avatar_id in enumerate(raw):
         if avatar_id == SELF and path.startswith("subscribe"):
             raise InvalidMessage(f"{path}[{i}]: 'self' is the session's private avatar; use play or set")
