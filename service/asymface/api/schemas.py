@@ -18,6 +18,7 @@ from ..core.asymmetry import (
     INTER_FACE_RANGE,
     WEIGHT_RANGE,
 )
+from ..core.flows import MAX_SECONDS
 from ..core.mapping import FitMethod
 from ..core.parts import FPA_COUNT
 
@@ -242,12 +243,17 @@ TransitionSeconds = Annotated[
 ]
 BiasValenceWeight = Annotated[float, _ranged(*BIAS_VALENCE_WEIGHT_RANGE, "c of Eq. 4: extra bias for negative valence")]
 _EASE_DOC = "segment ease: linear, smooth (ease in/out, the default), cubic (Catmull-Rom), step"
+# A flow key's time. parse_flow checks it against the server's ASYMFACE_MAX_FLOW_SECONDS (one home for the
+# rule, with its message); the schema states that setting's default (core.flows.MAX_SECONDS) as the maximum
+# without validating it here, so a server that sets another value keeps accepting what it was told to.
+_KEY_SECONDS_DOC = f"seconds, at most ASYMFACE_MAX_FLOW_SECONDS ({MAX_SECONDS:g} unless the server sets another)"
+KeySeconds = Annotated[float, Field(ge=0.0, description=_KEY_SECONDS_DOC, json_schema_extra={"maximum": MAX_SECONDS})]
 
 
 class FlowKeyframe(WireModel):
     """One key of a VAD track: at `t`, the side shows `emotion`; `ease` shapes the segment it starts."""
 
-    t: Seconds
+    t: KeySeconds
     emotion: Emotion
     ease: EaseName | None = Field(None, description=_EASE_DOC)
 
@@ -256,8 +262,10 @@ class FlowClip(WireModel):
     """The paper's animator clip: `emotion` held from `start` for `duration` seconds."""
 
     emotion: Emotion
-    start: Seconds
-    duration: Seconds
+    start: KeySeconds
+    duration: Annotated[
+        KeySeconds, Field(description=f"seconds; start + duration is a key time too ({_KEY_SECONDS_DOC})")
+    ]
 
 
 class FlowClipTrack(WireModel):
@@ -268,7 +276,7 @@ class FlowClipTrack(WireModel):
 
 
 class FlowScalarKeyframe(WireModel):
-    t: Seconds
+    t: KeySeconds
     value: Annotated[float, Field(ge=-1.0, le=1.0)]
     ease: EaseName | None = Field(None, description=_EASE_DOC)
 
@@ -391,6 +399,10 @@ class StreamInfo(BaseModel):
     connections: int
     frames: int = Field(description="frames sent since start")
     skipped: int = Field(description="ticks dropped for slow clients since start")
+    stalled: int = Field(
+        description="sessions closed (1008) since start: their client accepted no frame for ASYMFACE_WS_SEND_TIMEOUT_S"
+    )
+    no_hello: int = Field(description="sessions closed (1008) since start: no hello within ASYMFACE_WS_HELLO_TIMEOUT_S")
 
 
 class Readiness(BaseModel):

@@ -1,0 +1,120 @@
+"""End to end, one real uvicorn: a client that stops reading, sockets that never speak and a reading client's
+burst each cost only their own session (the outcomes, never timings: those are bench/soak.py's)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+import websockets
+from websockets.asyncio.client import ClientConnection, connect
+
+from .servers import Service
+
+pytestmark = pytest.mark.timeout(120)
+
+KEY = "readkey-123"
+
+
+@pytest.fixture
+def service(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Service]:
+    variables: dict[str, str] = getattr(request, "param", {})
+    with Service(tmp_path, **variables) as s:
+        yield s
+        log = (tmp_path / f"uvicorn-{s.port}.log").read_text(errors="replace")
+    assert "Traceback" not in log and "stream session failed" not in log, log[-3000:]
+
+
+def readyz(service: Service) -> dict[str, Any]:
+    doc: dict[str, Any] = httpx.get(service.url + "/readyz", timeout=5).json()
+    return doc
+
+
+async def _recv(ws: ClientConnection, timeout: float = 10.0) -> Any:
+    return json.loads(await asyncio.wait_for(ws.recv(), timeout))
+
+
+@pytest.mark.parametrize(
+    "service", [{"ws_send_timeout_s": "2", "ws_idle_timeout_s": "600"}], indirect=True, ids=["send-timeout-2s"]
+)
+def test_clients_that_stop_reading_are_closed_after_the_send_timeout_and_counted(service: Service) -> None:
+    async def main() -> None:
+        stuck = []
+        for _ in range(3):
+            ws = await connect(service.ws_url, max_queue=1, max_size=None)
+            await ws.send(json.dumps({"type": "hello", "encoding": "json"}))
+            await ws.send(json.dumps({"type": "subscribe", "avatars": [f"x{i}" for i in range(20_000)]}))
+            ws.transport.pause_reading()  # type: ignore[attr-defined]  # and never read again
+            stuck.append(ws)
+        async with connect(service.ws_url) as reader:  # a reading client beside them keeps its stream
+            await reader.send(json.dumps({"type": "hello", "fps": 30, "push": False}))
+            await reader.send(json.dumps({"type": "subscribe", "avatars": ["probe"]}))
+            deadline = time.monotonic() + 30
+            while readyz(service)["stream"]["stalled"] < 3:
+                assert time.monotonic() < deadline, readyz(service)
+                for _ in range(10):
+                    assert (await _recv(reader))["type"] in ("ready", "subscribed", "frame")
+            assert readyz(service)["stream"]["connections"] == 1
+            assert (await _recv(reader))["type"] == "frame"
+        for ws in stuck:
+            ws.transport.abort()  # type: ignore[attr-defined]
+
+    asyncio.run(main())
+
+
+def test_a_reading_clients_burst_of_150_pings_gets_150_pongs_and_stays_open(service: Service) -> None:
+    async def main() -> None:
+        async with connect(service.ws_url) as ws:
+            await ws.send(json.dumps({"type": "hello"}))
+            assert (await _recv(ws))["type"] == "ready"
+            for _ in range(150):
+                await ws.send('{"type": "ping"}')
+            kinds = [(await _recv(ws))["type"] for _ in range(150)]
+            assert kinds == ["pong"] * 150
+            await ws.send('{"type": "ping"}')
+            assert (await _recv(ws))["type"] == "pong"
+
+    asyncio.run(main())
+
+
+@pytest.mark.parametrize(
+    "service",
+    [{"api_keys": f"read:{KEY}", "ws_max_connections": "20", "ws_hello_timeout_s": "1"}],
+    indirect=True,
+    ids=["keys-20-connections"],
+)
+def test_silent_sockets_filling_the_limit_are_closed_at_the_hello_deadline_and_a_keyed_client_gets_in(
+    service: Service,
+) -> None:
+    async def main() -> None:
+        silent = [await connect(service.ws_url) for _ in range(20)]
+        deadline = time.monotonic() + 15
+        ready = None
+        refused: int | None = None
+        while ready is None:
+            assert time.monotonic() < deadline, "no keyed client got in"
+            async with connect(service.ws_url) as ws:
+                await ws.send(json.dumps({"type": "hello", "key": KEY}))
+                try:
+                    ready = await _recv(ws, 5)
+                except websockets.ConnectionClosed as exc:
+                    refused = exc.rcvd.code if exc.rcvd else None
+                if ready is None:
+                    assert refused == 1013  # the limit is still full: try again
+                    await asyncio.sleep(0.2)
+        assert ready["type"] == "ready"
+        closes = []
+        for ws in silent:
+            with pytest.raises(websockets.ConnectionClosed) as info:
+                await asyncio.wait_for(ws.recv(), 10)
+            closes.append(info.value.rcvd.code if info.value.rcvd else None)
+        assert closes == [1008] * 20
+        assert readyz(service)["stream"]["no_hello"] == 20
+
+    asyncio.run(main())

@@ -1,0 +1,140 @@
+"""Tests of what stream/session.py does so one session costs only itself: the hello deadline, FrameJobs for
+large JSON frames, hold(), and replies_pending. Fake clock, no sockets."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import orjson
+import pytest
+
+from asymface.stream.crowd import Crowd
+from asymface.stream.frames import JSON_CHUNK, json_avatars
+from asymface.stream.pose import parse_target
+from asymface.stream.protocol import CLOSE_POLICY
+from asymface.stream.session import INLINE_JSON_BYTES, FrameJob, Limits, StreamSession
+
+from .helpers import crowd, resolve
+
+T0 = 1_000_000.0
+
+
+def send(session: StreamSession, now: float, **message: Any) -> None:
+    session.receive(orjson.dumps(message).decode(), now)
+
+
+def finished(session: StreamSession, out: list[Any]) -> list[str | bytes]:
+    """advance()'s messages with every FrameJob run (here, not in a thread) and finished, as the driver does."""
+    return [session.finish(m, m.run()) if isinstance(m, FrameJob) else m for m in out]
+
+
+def test_a_session_without_a_hello_closes_1008_at_the_hello_deadline() -> None:
+    s = StreamSession(crowd()[0], resolve, T0, Limits(hello_timeout_s=5.0))
+    assert s.next_deadline() == T0 + 5.0
+    assert s.advance(T0 + 4.9) == [] and s.close is None
+    s.advance(T0 + 5.0)
+    assert s.close is not None and s.close.code == CLOSE_POLICY and "hello" in s.close.reason
+
+
+def test_a_subscribe_before_any_hello_does_not_lift_the_deadline() -> None:
+    s = StreamSession(crowd()[0], resolve, T0, Limits(hello_timeout_s=5.0))
+    send(s, T0 + 1, type="subscribe", avatars=["a"])
+    s.advance(T0 + 1)
+    assert s.next_deadline() is not None and s.next_deadline() <= T0 + 5.0  # type: ignore[operator]
+    s.advance(T0 + 5.0)
+    assert s.close is not None and s.close.code == CLOSE_POLICY
+
+
+def test_a_hello_lifts_the_deadline() -> None:
+    s = StreamSession(crowd()[0], resolve, T0, Limits(hello_timeout_s=5.0, idle_timeout_s=60.0))
+    send(s, T0 + 1, type="hello")
+    s.advance(T0 + 1)
+    assert s.next_deadline() == T0 + 1 + 60.0
+    s.advance(T0 + 30)
+    assert s.close is None
+
+
+def test_an_invalid_hello_does_not_lift_the_deadline() -> None:
+    s = StreamSession(crowd()[0], resolve, T0, Limits(hello_timeout_s=5.0))
+    send(s, T0 + 1, type="hello", fps=1000)
+    assert s.replies_pending
+    s.advance(T0 + 1)
+    assert not s.replies_pending
+    s.advance(T0 + 5)
+    assert s.close is not None and s.close.code == CLOSE_POLICY
+
+
+def _big_crowd(n: int) -> tuple[Crowd, list[str]]:
+    c, writer = crowd()
+    ids = [f"a{i}" for i in range(n)]
+    rng = np.random.default_rng(3)
+    for avatar_id in ids[: n // 2]:  # half of them moving for an hour, the rest absent (neutral)
+        vad = rng.uniform(-1, 1, 3).round(3).tolist()
+        writer.set(avatar_id, parse_target({"left": {"vad": vad}, "transition_s": 3600}, resolve), T0 - 10)
+    return c, ids
+
+
+@pytest.mark.parametrize("changes_only", [False, True], ids=["full", "changes_only"])
+def test_a_large_json_frame_is_a_frame_job_whose_text_is_the_inline_frame(changes_only: bool) -> None:
+    c, ids = _big_crowd(1500)
+    sessions = []
+    for inline in (10, 10**6):
+        s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=inline))
+        send(s, T0, type="hello", encoding="json", changes_only=changes_only)
+        send(s, T0, type="subscribe", avatars=ids)
+        sessions.append(s)
+    job_session, inline_session = sessions
+    for t in (T0 + 0.01, T0 + 1.0):  # the first frame (full), then one tick later (changes_only: what moved)
+        out = job_session.advance(t)
+        jobs = [m for m in out if isinstance(m, FrameJob)]
+        assert len(jobs) == 1
+        assert finished(job_session, out) == finished(inline_session, inline_session.advance(t))
+
+
+def test_a_resting_payload_over_the_inline_size_is_joined_in_a_job_with_the_same_text() -> None:
+    c, ids = crowd()[0], [f"n{i}" for i in range(20_000)]  # absent ids: neutral faces, all resting
+    sessions = []
+    for inline in (10, 10**6):
+        s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=inline))
+        send(s, T0, type="hello", encoding="json", fps=10)
+        send(s, T0, type="subscribe", avatars=ids)
+        sessions.append(s)
+    job_session, inline_session = sessions
+    first = finished(job_session, job_session.advance(T0 + 0.01))
+    assert first == finished(inline_session, inline_session.advance(T0 + 0.01))
+    later = job_session.advance(T0 + 0.1)  # resting: the kept payload, over INLINE_JSON_BYTES
+    (job,) = later
+    assert isinstance(job, FrameJob) and len(job.payload) > INLINE_JSON_BYTES
+    assert finished(job_session, later) == finished(inline_session, inline_session.advance(T0 + 0.1))
+
+
+def test_hold_sends_no_frame_before_its_time_and_counts_the_ticks_passed() -> None:
+    c, _ = crowd()
+    s = StreamSession(c, resolve, T0)
+    send(s, T0, type="hello", encoding="json", fps=10)
+    send(s, T0, type="subscribe", avatars=["a"])
+    s.advance(T0)
+    s.hold(T0 + 0.55)
+    assert s.next_deadline() == T0 + 0.55
+    assert s.advance(T0 + 0.3) == []
+    send(s, T0 + 0.3, type="ping")
+    (pong,) = s.advance(T0 + 0.3)  # replies still go out while held
+    assert orjson.loads(pong)["type"] == "pong"
+    (frame,) = s.advance(T0 + 0.55)
+    doc = orjson.loads(frame)
+    assert doc["type"] == "frame" and doc["skipped"] == 4  # ticks 0.1 .. 0.4 passed over; 0.5 is served
+
+
+@pytest.mark.parametrize("n", [JSON_CHUNK - 1, JSON_CHUNK, JSON_CHUNK + 1, 3 * JSON_CHUNK + 7])
+def test_json_avatars_in_chunks_is_exactly_one_dumps(n: int) -> None:
+    rng = np.random.default_rng(n)
+    ids = [f"id{i}" for i in range(n)]
+    fpa = rng.uniform(-1, 1, (n, 2, 12))
+    outputs = [{"fpa": {"x": float(i)}} for i in range(n)]
+    one = orjson.dumps({i: {"left": s[0], "right": s[1]} for i, s in zip(ids, fpa.tolist(), strict=True)})
+    assert json_avatars(ids, fpa) == one
+    with_outputs = orjson.dumps(
+        {i: {"left": s[0], "right": s[1], "outputs": o} for i, s, o in zip(ids, fpa.tolist(), outputs, strict=True)}
+    )
+    assert json_avatars(ids, fpa, outputs) == with_outputs
