@@ -134,3 +134,23 @@ def test_bad_renders_name_their_problem(body: dict[str, Any], status: int, error
     with TestClient(create_app(Settings(max_render_frames=100))) as c:
         r = c.post("/v1/flows/render", json=body)
     assert r.status_code == status and r.json()["error"] == error, r.text
+
+
+def test_the_schema_states_the_default_key_time_maximum(client: TestClient) -> None:
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    fields = [("FlowKeyframe", "t"), ("FlowScalarKeyframe", "t"), ("FlowClip", "start"), ("FlowClip", "duration")]
+    assert {schemas[model]["properties"][field]["maximum"] for model, field in fields} == {Settings().max_flow_seconds}
+
+
+@pytest.mark.parametrize(
+    ("last", "status"), [pytest.param(3600.0, 200, id="at-the-maximum"), pytest.param(3600.5, 422, id="past-it")]
+)
+def test_the_key_time_maximum_is_the_servers_setting(last: float, status: int) -> None:
+    flow = {"left": [key(0, [0, 0, 0]), key(last, [0.5, 0, 0])]}
+    with TestClient(create_app(Settings())) as c:
+        r = c.post("/v1/flows/render", json={"flow": flow, "fps": 1, "start": 3599})
+    assert r.status_code == status, r.text
+    if status != 200:
+        assert r.json()["error"] == "invalid_flow" and "max_seconds (3600)" in r.json()["detail"]
+    with TestClient(create_app(Settings(max_flow_seconds=7200))) as c:  # a server may raise it past the schema's
+        assert c.post("/v1/flows/render", json={"flow": flow, "fps": 1, "start": 3599}).status_code == 200

@@ -246,8 +246,10 @@ _EASE_DOC = "segment ease: linear, smooth (ease in/out, the default), cubic (Cat
 # A flow key's time. parse_flow checks it against the server's ASYMFACE_MAX_FLOW_SECONDS (one home for the
 # rule, with its message); the schema states that setting's default (core.flows.MAX_SECONDS) as the maximum
 # without validating it here, so a server that sets another value keeps accepting what it was told to.
-_KEY_SECONDS_DOC = f"seconds, at most ASYMFACE_MAX_FLOW_SECONDS ({MAX_SECONDS:g} unless the server sets another)"
-KeySeconds = Annotated[float, Field(ge=0.0, description=_KEY_SECONDS_DOC, json_schema_extra={"maximum": MAX_SECONDS})]
+_MAX_KEY_DOC = f"at most ASYMFACE_MAX_FLOW_SECONDS ({MAX_SECONDS:g} unless the server sets another)"
+KeySeconds = Annotated[
+    float, Field(ge=0.0, description=f"seconds, {_MAX_KEY_DOC}", json_schema_extra={"maximum": MAX_SECONDS})
+]
 
 
 class FlowKeyframe(WireModel):
@@ -263,9 +265,7 @@ class FlowClip(WireModel):
 
     emotion: Emotion
     start: KeySeconds
-    duration: Annotated[
-        KeySeconds, Field(description=f"seconds; start + duration is a key time too ({_KEY_SECONDS_DOC})")
-    ]
+    duration: Annotated[KeySeconds, Field(description=f"seconds; start + duration too is {_MAX_KEY_DOC}")]
 
 
 class FlowClipTrack(WireModel):
