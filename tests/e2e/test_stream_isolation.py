@@ -64,6 +64,7 @@ def test_clients_that_stop_reading_are_closed_after_the_send_timeout_and_counted
             assert (await _recv(reader))["type"] == "frame"
         for ws in stuck:
             ws.transport.abort()  # type: ignore[attr-defined]
+            await ws.close()
 
     asyncio.run(main())
 
@@ -99,12 +100,12 @@ def test_silent_sockets_filling_the_limit_are_closed_at_the_hello_deadline_and_a
         refused: int | None = None
         while ready is None:
             assert time.monotonic() < deadline, "no keyed client got in"
-            async with connect(service.ws_url) as ws:
-                await ws.send(json.dumps({"type": "hello", "key": KEY}))
-                try:
+            try:
+                async with connect(service.ws_url) as ws:
+                    await ws.send(json.dumps({"type": "hello", "key": KEY}))
                     ready = await _recv(ws, 5)
-                except websockets.ConnectionClosed as exc:
-                    refused = exc.rcvd.code if exc.rcvd else None
+            except websockets.ConnectionClosed as exc:
+                refused = exc.rcvd.code if exc.rcvd else None
                 if ready is None:
                     assert refused == 1013  # the limit is still full: try again
                     await asyncio.sleep(0.2)
@@ -114,6 +115,7 @@ def test_silent_sockets_filling_the_limit_are_closed_at_the_hello_deadline_and_a
             with pytest.raises(websockets.ConnectionClosed) as info:
                 await asyncio.wait_for(ws.recv(), 10)
             closes.append(info.value.rcvd.code if info.value.rcvd else None)
+            await ws.close()
         assert closes == [1008] * 20
         assert readyz(service)["stream"]["no_hello"] == 20
 
