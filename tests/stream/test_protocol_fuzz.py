@@ -177,6 +177,10 @@ def field_name(kind: str, path: Path) -> str:
     return text
 
 
+#: (message type, path) of every field of every template, parents before children.
+ALL_PATHS = [(kind, path) for kind, doc in MESSAGES.items() for path in paths(doc)]
+
+
 def json_type(value: Any) -> str:
     if value is None:
         return "null"
@@ -206,27 +210,25 @@ def random_value(rng: random.Random, kind: str, depth: int = 2) -> Any:
 
 
 def random_message(rng: random.Random) -> str:
-    """A seeded random hostile message: a valid one of a random type with one field mutated (retyped, added,
-    removed, nested deep, or a raw number), or a random JSON value."""
-    kind = rng.choice(list(MESSAGES))
-    doc = MESSAGES[kind]
-    where = paths(doc)
-    op = rng.choice(["retype", "retype", "add", "remove", "deep", "raw", "value"])
+    """A seeded random hostile message: a valid one with one field mutated (retyped, added, removed, nested deep,
+    or a raw number; the field drawn from every field of every type alike), or a random JSON value."""
+    op = rng.choice(["retype", "retype", "retype", "add", "remove", "deep", "raw", "value"])
     if op == "value":
         return orjson.dumps(random_value(rng, rng.choice(_TYPES))).decode()
     if op == "add":
-        parents = [p for p in [(), *where] if isinstance(at(doc, p), dict)]
-        parent = rng.choice(parents)
+        doc = MESSAGES[rng.choice(list(MESSAGES))]
+        parent = rng.choice([p for p in [(), *paths(doc)] if isinstance(at(doc, p), dict)])
         new = replaced(doc, parent, {**at(doc, parent), rng.choice(["x", "fsp", "Type", ""]): random_value(rng, "str")})
         return orjson.dumps(new).decode()
-    path = rng.choice(where)
+    kind, path = rng.choice(ALL_PATHS)
+    doc = MESSAGES[kind]
     if op == "remove":
         parent = at(doc, path[:-1])
         if isinstance(parent, dict):
             return orjson.dumps(replaced(doc, path[:-1], {k: v for k, v in parent.items() if k != path[-1]})).decode()
         return orjson.dumps(replaced(doc, path[:-1], parent[: path[-1]])).decode()
     if op == "deep":
-        total = rng.choice([rng.randrange(900, MAX_DEPTH + 1), rng.randrange(MAX_DEPTH + 1, 10_000)])
+        total = rng.choice([rng.randrange(900, MAX_DEPTH + 1)] * 2 + [rng.randrange(MAX_DEPTH + 1, 10_000)])
         return deep_at(doc, path, total, rng.choice(["list", "object"]))
     if op == "raw":
         return spliced(doc, path, rng.choice(RAW_NUMBERS))
@@ -371,13 +373,11 @@ def test_a_type_as_a_list_or_an_object_is_answered_and_the_session_stays() -> No
 
 # --- deep nesting -------------------------------------------------------------------------------------------------
 
-_ALL_PATHS = [(kind, path) for kind, doc in MESSAGES.items() for path in paths(doc)]
-
 
 @pytest.mark.parametrize("total", [900, 990, 1000, MAX_DEPTH, MAX_DEPTH + 1, 5000, 10_000])
 def test_a_document_nested_deep_anywhere_is_an_error_naming_the_field_or_past_orjsons_limit_a_1003(total: int) -> None:
     for container in ("list", "object"):
-        for kind, path in _ALL_PATHS:
+        for kind, path in ALL_PATHS:
             s = session()
             replies = handled(s, deep_at(MESSAGES[kind], path, total, container), T0)
             if total > MAX_DEPTH:
@@ -402,7 +402,7 @@ def test_a_deep_value_shows_in_the_error_as_a_few_levels_only(total: int) -> Non
 
 
 def test_numbers_orjson_refuses_close_1003_and_others_are_errors() -> None:
-    for kind, path in _ALL_PATHS:
+    for kind, path in ALL_PATHS:
         for raw in RAW_NUMBERS:
             s = session()
             replies = handled(s, spliced(MESSAGES[kind], path, raw), T0)
