@@ -27,6 +27,22 @@ def require_program(name: str) -> str:
     return path
 
 
+#: What apps built by tests serve: the default hosts and `testserver`, the Host TestClient sends (its
+#: websocket_connect ignores base_url), named the way a deployment names its own host. Tests of the default
+#: itself pass Settings(allowed_hosts="") or set ASYMFACE_ALLOWED_HOSTS themselves.
+TEST_ALLOWED_HOSTS = "localhost,127.0.0.1,[::1],testserver"
+_environment = pytest.MonkeyPatch()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Here, not in a fixture: some modules build their app at import (schemathesis's from_asgi).
+    _environment.setenv("ASYMFACE_ALLOWED_HOSTS", TEST_ALLOWED_HOSTS)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    _environment.undo()
+
+
 @pytest.fixture
 def warriner_path() -> Path:
     if not WARRINER.is_file():

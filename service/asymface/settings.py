@@ -6,12 +6,64 @@ and the app receives it through `create_app(settings)`.
 
 from __future__ import annotations
 
-from typing import Literal
+import ipaddress
+import re
+from typing import Any, Literal
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 LogLevel = Literal["critical", "error", "warning", "info", "debug", "trace"]
+
+# A DNS name (or a `*.` suffix pattern) or an IPv4 address: letters, digits, `-`, `_` and dots.
+_HOST_NAME = re.compile(r"(\*\.)?[a-z0-9_-]+(\.[a-z0-9_-]+)*\.?")
+# What a browser sends as Origin: scheme://host[:port], lowercase, no path (RFC 6454 serialization).
+_ORIGIN = re.compile(
+    r"(?P<scheme>[a-z][a-z0-9+.-]*)://(?P<host>\[[0-9a-f:.]+\]|[a-z0-9_.-]+)(?::(?P<port>[0-9]{1,5}))?"
+)
+_DEFAULT_PORTS = {"http": "80", "https": "443", "ws": "80", "wss": "443"}
+
+
+def host_name(text: str) -> str:
+    """`text` as a Host header names it, for comparison: lowercase, IPv6 in brackets, no port.
+
+    ValueError (for the settings' message) when it is not a host name or address (a URL, a path, spaces...).
+    """
+    text = text.strip().lower()
+    if text.startswith("["):
+        address, bracket, _ = text[1:].partition("]")
+    elif text.count(":") > 1:  # a bare IPv6 address; a port needs the brackets
+        address, bracket = text, "]"
+    else:
+        name, colon, port = text.partition(":")
+        if not _HOST_NAME.fullmatch(name) or (colon and not port.isdigit()):
+            raise ValueError(f"{text!r} is not a host name or address (no scheme, no path: `app.example`, `10.0.0.2`)")
+        return name
+    try:
+        if not bracket:
+            raise ValueError(text)
+        return f"[{ipaddress.IPv6Address(address).compressed}]"
+    except ValueError:
+        raise ValueError(f"{text!r} is not a valid IPv6 address") from None
+
+
+def _comma_list(value: Any, item: Any) -> Any:
+    """A comma-separated setting normalized item by item; `*` alone stands for any."""
+    if not isinstance(value, str):
+        return value
+    items = [part.strip() for part in value.split(",") if part.strip()]
+    if "*" in items:
+        return "*"
+    return ",".join(dict.fromkeys(item(part) for part in items))
+
+
+def _origin(text: str) -> str:
+    match = _ORIGIN.fullmatch(text.lower().removesuffix("/"))
+    if match is None:
+        raise ValueError(f"{text!r} is not an origin (scheme://host[:port], no path: `https://app.example:5173`)")
+    scheme, host, port = match["scheme"], match["host"], match["port"]
+    # Browsers leave the scheme's default port out of Origin; so must the list, or it would never match.
+    return f"{scheme}://{host}" if port in (None, _DEFAULT_PORTS.get(scheme)) else f"{scheme}://{host}:{port}"
 
 
 class Settings(BaseSettings):
@@ -69,3 +121,20 @@ class Settings(BaseSettings):
     limit_concurrency: int = Field(
         0, ge=0, description="uvicorn's limit_concurrency: connections plus tasks before 503s (0: no limit)."
     )
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _lowercase_log_level(cls, value: Any) -> Any:
+        # uvicorn's own levels are lowercase; ASYMFACE_LOG_LEVEL=DEBUG is what people type.
+        return value.strip().lower() if isinstance(value, str) else value
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _normalize_hosts(cls, value: Any) -> Any:
+        # Normalized once here (lowercase, brackets, no ports) so that each request costs one set lookup.
+        return _comma_list(value, host_name)
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _normalize_origins(cls, value: Any) -> Any:
+        return _comma_list(value, _origin)

@@ -17,7 +17,7 @@ from ..core.retarget import load_profiles
 from ..core.samples import PUBLISHED_BETA
 from ..hub import open_hub
 from ..settings import Settings
-from . import avatars, errors, face, flows, health, lexicon, model, openapi, stream
+from . import avatars, errors, face, flows, health, hosts, lexicon, model, openapi, stream
 from .auth import Keys
 from .schemas import AvatarFlowRequest, AvatarTarget, FaceRequest, FitRequest, FlowRenderRequest, FpaFace
 
@@ -75,8 +75,10 @@ def create_app(settings: Settings) -> FastAPI:
     errors.install(app, [route for router in routers for route in router.routes])
     openapi.install(app, [FaceRequest, FpaFace, FitRequest, AvatarTarget, AvatarFlowRequest, FlowRenderRequest])
     # The face editor at /, its assets and the JS client under /static (a mount at / would shadow 404s/405s).
+    app.add_middleware(stream.RawSend)  # added last: outermost, it sees the server's own WebSocket send
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_api_route("/", editor, include_in_schema=False, response_class=FileResponse)
+    hosts.install(app, settings)  # Host and Origin checks (DNS rebinding), CORS when origins are listed
     return app
 
 
