@@ -134,9 +134,14 @@ FAULTS = {
 
 
 @pytest.fixture(params=list(FAULTS))
-def redis_server(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[RedisServer]:
-    server = PersistentRedis(tmp_path) if request.param == "killed-aof" else RedisServer(tmp_path)
-    server.fault = request.param  # type: ignore[attr-defined]
+def fault(request: pytest.FixtureRequest) -> str:
+    name: str = request.param
+    return name
+
+
+@pytest.fixture
+def redis_server(fault: str, tmp_path: Path) -> Iterator[RedisServer]:
+    server = PersistentRedis(tmp_path) if fault == "killed-aof" else RedisServer(tmp_path)
     with server:
         try:
             yield server
@@ -171,10 +176,9 @@ def inflict(server: RedisServer, fault: str) -> None:
 
 
 def test_every_avatar_ends_at_its_last_acknowledged_write_after_redis_is_killed(
-    redis_server: RedisServer, pair: tuple[Service, Service]
+    fault: str, redis_server: RedisServer, pair: tuple[Service, Service]
 ) -> None:
     a, b = pair
-    fault: str = redis_server.fault  # type: ignore[attr-defined]
     with Client(a.url) as client:
         client.avatar(STILL).set([-0.5, 0.0, 0.0], transition_s=0.05)
     writer = Writer(a.url)
