@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: serve test check fmt openapi static bench gallery clean
+.PHONY: serve test check fmt openapi static bench soak gallery clean
 
 $(STAMP): requirements/dev.lock pyproject.toml clients/python/pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "asymface needs Python 3.11 or newer, found " + sys.version.split()[0])'
@@ -46,6 +46,9 @@ static:
 bench: $(STAMP)
 	$(BIN)/python bench/run.py $(BENCH_ARGS)
 	$(BIN)/python bench/stream.py $(STREAM_BENCH_ARGS)
+
+soak: $(STAMP)
+	$(BIN)/python bench/soak.py $(SOAK_ARGS)
 
 gallery: $(STAMP)
 	$(BIN)/python -m asymface.gallery docs/gallery
