@@ -175,7 +175,7 @@ def inflict(server: RedisServer, fault: str) -> None:
     server.start()  # same port; with AOF it replays the log before it answers PING
 
 
-def test_every_avatar_ends_at_its_last_acknowledged_write_after_redis_is_killed(
+def test_every_avatar_ends_at_its_last_acknowledged_write_after_a_redis_fault(
     fault: str, redis_server: RedisServer, pair: tuple[Service, Service]
 ) -> None:
     a, b = pair
