@@ -161,28 +161,36 @@ def decode_binary(data: bytes) -> BinaryFrame:
 
 #: Avatars per orjson call when json_avatars encodes a large frame (a few ms of GIL each).
 JSON_CHUNK = 2000
+_AVATAR = b'"%b":{"left":[%b],"right":[%b]}'
+_NUMPY = orjson.OPT_SERIALIZE_NUMPY
 
 
 def json_avatars(ids: Sequence[str], fpa: np.ndarray, outputs: Sequence[Mapping[str, Any]] | None = None) -> bytes:
     """The `avatars` object of a JSON frame: {id: {left: [12], right: [12]}}; fpa (n, 2, 12) float64.
 
     With `outputs` (one {target: value} per avatar, stream.outputs), each avatar also has "outputs".
+    Large frames are encoded in chunks of JSON_CHUNK avatars, so that no one C call holds the GIL for
+    long when a worker thread encodes beside the event loop; the pieces join into the same bytes.
     """
     n = len(ids)
+    if outputs is None:
+        # orjson writes the (2n, 12) rows as it writes Python floats (the same shortest repr), so splitting its
+        # numpy output at the rows gives each side's numbers without a Python float or list per value: no
+        # tolist(), and none of the hundreds of thousands of GC-tracked lists whose collection would pause
+        # every thread. Ids match AVATAR_ID_PATTERN (or are "self"), so they need no escaping.
+        fpa = np.ascontiguousarray(fpa, dtype=np.float64)
+        parts = []
+        for i in range(0, n, JSON_CHUNK):
+            rows = orjson.dumps(fpa[i : i + JSON_CHUNK].reshape(-1, 12), option=_NUMPY)[2:-2].split(b"],[")
+            keys = [avatar_id.encode() for avatar_id in ids[i : i + JSON_CHUNK]]
+            parts.append(b",".join(map(_AVATAR.__mod__, zip(keys, rows[0::2], rows[1::2], strict=True))))
+        return b"{" + b",".join(parts) + b"}" if n else b"{}"
     if n > JSON_CHUNK:
-        # In chunks, so that no one C call (tolist, dumps) holds the GIL for long when a worker thread encodes a
-        # large frame beside the event loop; the pieces join into exactly the bytes of one dumps.
-        parts = [
-            json_avatars(
-                ids[i : i + JSON_CHUNK],
-                fpa[i : i + JSON_CHUNK],
-                None if outputs is None else outputs[i : i + JSON_CHUNK],
-            )
+        chunks = [
+            json_avatars(ids[i : i + JSON_CHUNK], fpa[i : i + JSON_CHUNK], outputs[i : i + JSON_CHUNK])
             for i in range(0, n, JSON_CHUNK)
         ]
-        return b"{" + b",".join(part[1:-1] for part in parts) + b"}"
-    if outputs is None:
-        return orjson.dumps({i: {"left": side[0], "right": side[1]} for i, side in zip(ids, fpa.tolist(), strict=True)})
+        return b"{" + b",".join(chunk[1:-1] for chunk in chunks) + b"}"
     return orjson.dumps(
         {
             i: {"left": side[0], "right": side[1], "outputs": out}
