@@ -9,28 +9,47 @@ import argparse
 import json
 import logging
 import os
+import reprlib
 import sys
 from collections.abc import Sequence
+from typing import Any, Literal, get_args, get_origin
 
 import numpy as np
 
 from .core.asymmetry import DEFAULT_BIAS_VALENCE_WEIGHT, check_range, compose, parse_vad_text
-from .core.errors import AsymfaceError
+from .core.errors import AsymfaceError, InvalidInput, InvalidParameter
 from .core.lexicon import Lexicon, build_lexicon
 from .core.samples import PUBLISHED_BETA
 
 log = logging.getLogger("asymface")
 
+_repr = reprlib.Repr()
+_repr.maxstring = 80  # a setting's value may be long (a list of origins); its message stays one short line
+
+
+class InvalidSetting(InvalidInput):
+    """A setting (an ASYMFACE_* variable or a flag) the service cannot start with; `detail` names it."""
+
+    code = "invalid_setting"
+
+
+#: The settings `serve` also takes as flags (a flag wins over the variable).
+_SERVE_FLAGS = ("host", "port", "workers")
+
 
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from .api.auth import Keys
     from .settings import Settings
 
-    overrides = {
-        k: v for k, v in (("host", args.host), ("port", args.port), ("workers", args.workers)) if v is not None
-    }
+    overrides = {k: v for k in _SERVE_FLAGS if (v := getattr(args, k)) is not None}
     settings = Settings(**overrides)
+    try:  # here, not first in the worker's create_app, so that a bad key list is one line, not a traceback
+        Keys.parse(settings.api_keys.get_secret_value())
+    except InvalidParameter as exc:  # names the item by position ("api_keys[1]"), never its key
+        item = exc.field.removeprefix("api_keys")
+        raise InvalidSetting(f"ASYMFACE_API_KEYS=<hidden>: item {item} {exc.reason}") from None
     logging.basicConfig(level=settings.log_level.upper() if settings.log_level != "trace" else "DEBUG")
     if settings.host not in ("127.0.0.1", "localhost", "::1") and not settings.api_keys.get_secret_value():
         log.warning(
@@ -47,6 +66,7 @@ def _serve(args: argparse.Namespace) -> int:
         log_level=settings.log_level,
         access_log=settings.access_log,
         ws_per_message_deflate=settings.ws_deflate,
+        limit_concurrency=settings.limit_concurrency or None,
     )
     return 0
 
@@ -163,12 +183,80 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _kind(annotation: Any) -> str:
+    if get_origin(annotation) is Literal:
+        *first, last = get_args(annotation)
+        return f"one of {', '.join(first)} or {last}"
+    return {
+        int: "an integer",
+        float: "a number",
+        bool: "a boolean (true/false, 1/0, yes/no, on/off)",
+    }.get(annotation, "text")
+
+
+def _bounds(metadata: Sequence[Any]) -> str:
+    """` within [1, 64]`, ` > 0`, ...: the annotated_types constraints of a field, as an interval."""
+    low = high = None
+    for m in metadata:
+        if hasattr(m, "ge"):
+            low = f"[{m.ge}"
+        elif hasattr(m, "gt"):
+            low = f"({m.gt}"
+        elif hasattr(m, "le"):
+            high = f"{m.le}]"
+        elif hasattr(m, "lt"):
+            high = f"{m.lt})"
+        elif hasattr(m, "min_length"):
+            return f" of at least {m.min_length} character{'s' if m.min_length > 1 else ''}"
+    if low and high:
+        return f" within {low}, {high}"
+    if low:
+        return f" {'>=' if low[0] == '[' else '>'} {low[1:]}"
+    if high:
+        return f" {'<=' if high[-1] == ']' else '<'} {high[:-1]}"
+    return ""
+
+
+def describe_settings_error(exc: Exception, flags: Sequence[str] = ()) -> str | None:
+    """One line naming each bad setting, its value and what it may be, for a ValidationError of Settings.
+
+    `flags`: settings given as `--flag` rather than a variable. Secret values are never shown. None for any
+    other exception.
+    """
+    from pydantic import SecretStr, ValidationError
+
+    from .settings import Settings
+
+    if not isinstance(exc, ValidationError) or exc.title != Settings.__name__:
+        return None
+    parts = []
+    for error in exc.errors():
+        name = str(error["loc"][0]) if error["loc"] else ""
+        field = Settings.model_fields.get(name)
+        where = f"--{name}" if name in flags else f"ASYMFACE_{name.upper()}"
+        secret = field is not None and field.annotation is SecretStr
+        value = "<hidden>" if secret else _repr.repr(error.get("input"))
+        if error["type"] == "value_error" or field is None:
+            allowed = str(error["msg"]).removeprefix("Value error, ")
+        else:
+            allowed = f"must be {_kind(field.annotation)}{_bounds(field.metadata)}"
+        parts.append(f"{where}={value}: {allowed}")
+    return "; ".join(parts)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return int(args.run(args))
     except AsymfaceError as exc:
         print(f"asymface: {exc.detail}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # pydantic's ValidationError is one
+        flags = [k for k in _SERVE_FLAGS if getattr(args, k, None) is not None] if args.command == "serve" else []
+        detail = describe_settings_error(exc, flags)
+        if detail is None:
+            raise
+        print(f"asymface: {detail}", file=sys.stderr)
         return 2
 
 
