@@ -39,6 +39,8 @@ LIMIT = 1 << 20  # ASYMFACE_WS_MAX_MESSAGE_BYTES' default
 MAX_DEPTH = 1024
 #: Close codes a client's message may cause; 1011 (a server bug) is never one of them.
 CLIENT_CLOSES = {CLOSE_UNSUPPORTED, CLOSE_POLICY, CLOSE_TOO_BIG}
+#: Longest close reason, bytes of UTF-8 (RFC 6455: a close frame's payload is at most 125 bytes, 2 of them the code).
+MAX_CLOSE_REASON = 123
 #: Longest error detail: a message names the field and shows a bounded repr of the value, never the document.
 MAX_DETAIL = 300
 #: Frames of the recursion limit left free where a message is handled: a server handles it under uvicorn's,
@@ -330,6 +332,7 @@ def handled(s: StreamSession, text: str, now: float) -> list[dict[str, Any]]:
     deep_in_stack(lambda: s.receive(text, now))
     out = deep_in_stack(lambda: s.advance(now + 0.001))
     assert s.close is None or s.close.code in CLIENT_CLOSES, s.close
+    assert s.close is None or len(s.close.reason.encode()) <= MAX_CLOSE_REASON, s.close
     replies = [orjson.loads(m) for m in out if isinstance(m, str)]
     for reply in replies:
         if reply["type"] == "error":
@@ -420,7 +423,7 @@ def test_parse_message_returns_a_command_or_raises_an_invalid_message_or_a_proto
     if isinstance(result, InvalidMessage):
         assert len(result.detail) <= MAX_DETAIL
     elif isinstance(result, ProtocolViolation):
-        assert result.close.code in CLIENT_CLOSES
+        assert result.close.code in CLIENT_CLOSES and len(result.close.reason.encode()) <= MAX_CLOSE_REASON
     else:
         assert isinstance(result, Command)
 

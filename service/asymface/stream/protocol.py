@@ -178,7 +178,9 @@ def parse_message(data: str | bytes, max_bytes: int) -> Command:
     try:
         doc = orjson.loads(data)
     except orjson.JSONDecodeError as exc:
-        raise ProtocolViolation(CLOSE_UNSUPPORTED, f"malformed JSON: {exc}"[:120]) from None
+        # A close reason may hold 123 bytes of UTF-8: cut the bytes, not the characters.
+        reason = f"malformed JSON: {exc}".encode()[:120].decode(errors="ignore")
+        raise ProtocolViolation(CLOSE_UNSUPPORTED, reason) from None
     if not isinstance(doc, dict):
         raise InvalidMessage(f"a message must be a JSON object with a type, got {shown(doc)}")
     kind = doc.get("type")
