@@ -164,7 +164,7 @@ def test_readyz_reports_the_hub_and_the_streams(client: TestClient) -> None:
     assert doc == {
         "status": "ready",
         "hub": {"kind": "memory", "state": "ready", "avatars": 1, "detail": ""},
-        "stream": {"connections": 0, "frames": 0, "skipped": 0},
+        "stream": {"connections": 0, "frames": 0, "skipped": 0, "stalled": 0, "no_hello": 0},
     }
 
 
