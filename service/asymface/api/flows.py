@@ -8,31 +8,63 @@ Binary (`Accept: application/octet-stream`): T frames of (2, 12) float32, little
 X-Asymface-Frames, X-Asymface-Fps and X-Asymface-Start repeat what the JSON form states. `outputs` come
 only in JSON, one {target: value} per frame (stream.outputs: one apply per target for all frames); a binary
 render that asks for them is a 422, since the binary layout is FPAs only.
+
+Off the event loop (api.offload): validation runs on the loop, with its errors as before; the rest of a
+render that is not tiny (INLINE_FRAMES) runs in the app's "render" pool, 503 busy beyond its queue. A JSON
+render is encoded chunk by chunk in that thread (a few ms of GIL-holding C work each: orjson over a slice,
+plan.render over OUTPUT_FRAMES frames) and streamed as it goes, through a hand-off that holds at most AHEAD
+chunks made and not yet sent: a render costs its arrays and a few chunks of memory, not its whole response,
+a client that stops reading stops the thread, and one that goes ends the job at the next chunk. The bytes
+are those one orjson.dumps of the whole document gives (a test keeps that encoder).
 """
 
 from __future__ import annotations
 
+import asyncio
 import math
-from collections.abc import Mapping
+import threading
+from collections.abc import Generator, Iterator, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import orjson
 from fastapi import APIRouter, Request
+from fastapi.routing import APIRoute
 from starlette.responses import Response
+from starlette.types import Receive, Scope, Send
 
 from ..core.errors import InvalidParameter
-from ..core.flows import parse_flow, render
+from ..core.flows import Flow, parse_flow, render
 from ..core.lexicon import Lexicon
 from ..core.retarget import Profile
 from ..settings import Settings
+from ..stream.outputs import OutputPlan
 from . import body
 from .face import layering, output_plan
+from .offload import Offload
 from .openapi import operation_id
-from .schemas import ErrorBody, FlowRenderRequest, FlowRenderResponse
+from .schemas import ErrorBody, FlowRenderRequest, FlowRenderResponse, SymmetricSourceName
 
 _JSON = orjson.OPT_SERIALIZE_NUMPY
 BINARY = "application/octet-stream"
+
+#: Renders of at most this many frames without outputs run on the loop. Measured on the 2-core dev box: a
+#: 300-frame render costs the loop ~1 ms inline, less than one switch interval (the best an offloaded render
+#: gives the loop between chunks); offloaded it costs the request ~0.5 ms more (the thread hand-offs), and an
+#: inline render never waits behind a long one nor gets a 503. Any output is offloaded: one frame of six
+#: targets is ~2 ms of Python.
+INLINE_FRAMES = 300
+#: Numbers per chunk of the t, vad and fpa arrays: ~0.5 ms of orjson, ~300 KB of JSON.
+ARRAY_NUMBERS = 16_384
+#: Frames per chunk of `outputs`: plan.render's Python work (which yields the GIL every switch interval) is
+#: ~5 ms at six targets, its longest C calls (orjson over the chunk's dicts, tolist) ~1 ms, ~400 KB of JSON.
+#: Smaller chunks pay plan.render's fixed cost (~0.7 ms a call) more often.
+OUTPUT_FRAMES = 128
+#: Chunks made and not yet sent, the one being sent included: the thread makes the next while the loop sends.
+AHEAD = 2
+#: A client that takes no chunk for this long loses its render: its thread stops and frees its slot.
+STALLED_S = 30.0
 
 
 def wants_binary(accept: str | None) -> bool:
@@ -57,9 +89,189 @@ def wants_binary(accept: str | None) -> bool:
     return q["binary"] > 0 and q["binary"] > q["json"]
 
 
+@dataclass(frozen=True)
+class Bake:
+    """One validated render: the work after validation, the same inline or in a pool thread."""
+
+    flow: Flow
+    beta: np.ndarray
+    fps: int
+    start: float
+    count: int
+    bias_valence_weight: float
+    symmetric_source: SymmetricSourceName
+    plan: OutputPlan | None
+    weights: np.ndarray | None
+
+    def faces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """times (T,), vad (T, 2, 3) and fpa (T, 2, 12) float64: Flow.sample and render over all frames at once."""
+        times = self.start + np.arange(self.count, dtype=np.float64) / self.fps
+        vad, fpa = render(self.flow.sample(times), self.beta, self.bias_valence_weight, self.symmetric_source)
+        return times, vad, fpa
+
+    def binary(self) -> bytes:
+        return self.faces()[2].astype("<f4").tobytes()
+
+    def json(self) -> Generator[bytes, None, None]:
+        """The JSON document in chunks, each a few ms of work; joined, the bytes of one orjson.dumps of it all.
+
+        orjson writes each number of an array alone, so a slice's numbers are the whole array's: the slices'
+        brackets are cut and commas put between them. plan.render formats each face alone (one apply per
+        chunk rather than per render gives the same numbers; the reference test compares the bytes).
+        The first chunk comes after the faces are computed, so their errors come before the response starts.
+        """
+        times, vad, fpa = self.faces()
+        head = {"fps": self.fps, "start": self.start, "count": self.count, "duration": self.flow.duration}
+        yield from _items(orjson.dumps(head, option=_JSON)[:-1] + b',"t":', _slices(times))
+        yield from _items(b'],"left":{"vad":', _slices(vad[:, 0]))
+        yield from _items(b'],"fpa":', _slices(fpa[:, 0]))
+        yield from _items(b']},"right":{"vad":', _slices(vad[:, 1]))
+        yield from _items(b'],"fpa":', _slices(fpa[:, 1]))
+        if self.plan is None:
+            yield b"]}}"
+            return
+        plan, weights = self.plan, self.weights
+        faces = (plan.render(fpa[i : i + OUTPUT_FRAMES], weights) for i in range(0, self.count, OUTPUT_FRAMES))
+        yield from _items(b']},"outputs":', (orjson.dumps(chunk, option=_JSON)[1:-1] for chunk in faces))
+        yield b"]}"
+
+
+def _slices(a: np.ndarray) -> Iterator[bytes]:
+    """A (T, ...) float64 array's numbers as orjson writes them, without the outer brackets, ARRAY_NUMBERS a piece."""
+    step = max(1, ARRAY_NUMBERS // math.prod(a.shape[1:]))
+    for i in range(0, len(a), step):
+        yield orjson.dumps(np.ascontiguousarray(a[i : i + step]), option=_JSON)[1:-1]
+
+
+def _items(prefix: bytes, pieces: Iterator[bytes]) -> Iterator[bytes]:
+    """`prefix` and "[" before the first piece, "," between pieces (the caller closes the bracket)."""
+    for i, piece in enumerate(pieces):
+        yield (prefix + b"[" if i == 0 else b",") + piece
+
+
+class _Stopped(Exception):
+    """The response has gone (the client left, or took nothing for STALLED_S): the render stops."""
+
+
+class Handoff:
+    """Chunks from one render thread to the event loop, at most `ahead` made and not yet sent.
+
+    The thread calls `make` before it makes each chunk and `put` after; the loop `get`s a chunk, sends it,
+    then calls `sent`, which lets the thread make one more. `close` (the response is over, or the client
+    left) stops the thread at its next `make` and the loop at its next `get`.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, ahead: int = AHEAD) -> None:
+        self._loop = loop
+        self._room = threading.Semaphore(ahead)
+        self._stop = threading.Event()
+        self._ready: asyncio.Queue[bytes | Exception | None] = asyncio.Queue()
+
+    # the thread's side
+
+    def make(self) -> None:
+        """Block until one more chunk may be made; _Stopped once closed or after STALLED_S without room."""
+        if not self._room.acquire(timeout=STALLED_S):
+            self._stop.set()
+            self.put(None)  # wakes the loop, which stops too
+        if self._stop.is_set():
+            raise _Stopped
+
+    def put(self, item: bytes | Exception | None) -> None:
+        """A chunk, the job's error, or None at the end, for the loop."""
+        try:
+            self._loop.call_soon_threadsafe(self._ready.put_nowait, item)
+        except RuntimeError:  # the loop has closed: nobody reads any more
+            self._stop.set()
+
+    # the loop's side
+
+    async def get(self) -> bytes | None:
+        """The next chunk, or None at the end; raises the job's error, or _Stopped once stopped."""
+        if not self._stop.is_set():
+            item = await self._ready.get()
+            if isinstance(item, Exception):
+                raise item
+            if not self._stop.is_set():
+                return item
+        raise _Stopped
+
+    def sent(self) -> None:
+        self._room.release()
+
+    def close(self) -> None:
+        if not self._stop.is_set():
+            self._stop.set()
+            self._room.release()  # wakes a thread waiting in make
+            self._ready.put_nowait(None)  # wakes a loop waiting in get
+
+
+def produce(chunks: Generator[bytes, None, None], out: Handoff) -> None:
+    """The pool's job: make `chunks` one by one while the hand-off has room; stop when it closes."""
+    try:
+        while True:
+            out.make()
+            chunk = next(chunks, None)
+            out.put(chunk)
+            if chunk is None:
+                return
+    except _Stopped:
+        return
+    except Exception as exc:  # raised on the loop: before the first chunk, as the route's own error
+        out.put(exc)
+    finally:
+        chunks.close()
+
+
+class StreamedJson(Response):
+    """200 application/json sent chunk by chunk as a hand-off gives them (chunked: no length ahead)."""
+
+    media_type = "application/json"
+
+    def __init__(self, first: bytes, handoff: Handoff) -> None:
+        self.status_code = 200
+        self.background = None
+        self._first = first
+        self._handoff = handoff
+        self.init_headers()  # no body attribute: no content-length
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        handoff = self._handoff
+        watch = asyncio.ensure_future(_until_disconnect(receive, handoff))
+        try:
+            await send({"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers})
+            chunk: bytes | None = self._first
+            while chunk is not None:
+                await send({"type": "http.response.body", "body": chunk, "more_body": True})
+                handoff.sent()
+                chunk = await handoff.get()
+            await send({"type": "http.response.body", "body": b"", "more_body": False})
+        except _Stopped:
+            # The client left (its sends go nowhere), or stalled: the response stays incomplete, which makes
+            # the server close the connection rather than end a truncated document as if it were whole.
+            return
+        finally:
+            watch.cancel()
+            handoff.close()
+
+
+async def _until_disconnect(receive: Receive, handoff: Handoff) -> None:
+    # uvicorn (ASGI 2.3) drops sends to a client that has gone without an error; http.disconnect says it.
+    while (await receive())["type"] != "http.disconnect":
+        pass
+    handoff.close()
+
+
+class RenderRoute(APIRoute):
+    """The render route; `pool` is the app's render pool (tests hold it busy through it)."""
+
+    pool: Offload
+
+
 def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Mapping[str, Profile]) -> APIRouter:
-    api = APIRouter(generate_unique_id_function=operation_id, tags=["flows"])
+    api = APIRouter(generate_unique_id_function=operation_id, tags=["flows"], route_class=RenderRoute)
     table = profiles
+    pool = Offload("render", settings.render_workers, settings.render_queue)
 
     def resolve(word: str) -> tuple[float, float, float]:
         return lexicon.lookup(word).vad
@@ -70,6 +282,7 @@ def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Map
             "description": "JSON, or with Accept: application/octet-stream T x 2 x 12 float32 little-endian",
         },
         "4XX": {"model": ErrorBody, "description": "invalid flow or range; the body names the field"},
+        503: {"model": ErrorBody, "description": "busy: ASYMFACE_RENDER_WORKERS render and ASYMFACE_RENDER_QUEUE wait"},
     }
 
     @api.post(
@@ -106,22 +319,26 @@ def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Map
                 "ask for application/json",
             )
         plan = output_plan(req.outputs, table)
-        times = start + np.arange(count, dtype=np.float64) / req.fps
-        vad, fpa = render(flow.sample(times), beta, req.bias_valence_weight, req.symmetric_source)
+        weights = None if plan is None else layering(req.regions, req.speaking)
+        bake = Bake(flow, beta, req.fps, start, count, req.bias_valence_weight, req.symmetric_source, plan, weights)
+        inline = plan is None and count <= INLINE_FRAMES
         if binary:
             headers = {"X-Asymface-Frames": str(count), "X-Asymface-Fps": str(req.fps), "X-Asymface-Start": repr(start)}
-            return Response(fpa.astype("<f4").tobytes(), media_type=BINARY, headers=headers)
-        doc = {
-            "fps": req.fps,
-            "start": start,
-            "count": count,
-            "duration": flow.duration,
-            "t": times,
-            "left": {"vad": np.ascontiguousarray(vad[:, 0]), "fpa": np.ascontiguousarray(fpa[:, 0])},
-            "right": {"vad": np.ascontiguousarray(vad[:, 1]), "fpa": np.ascontiguousarray(fpa[:, 1])},
-        }
-        if plan is not None:
-            doc["outputs"] = plan.render(fpa, layering(req.regions, req.speaking))
-        return Response(orjson.dumps(doc, option=_JSON), media_type="application/json")
+            data = bake.binary() if inline else await pool.run(bake.binary)
+            return Response(data, media_type=BINARY, headers=headers)
+        if inline:
+            return Response(b"".join(bake.json()), media_type="application/json")
+        handoff = Handoff(asyncio.get_running_loop())
+        pool.submit(produce, bake.json(), handoff)  # Busy (503) here: nothing has started
+        try:
+            first = await handoff.get()
+        except BaseException:
+            handoff.close()
+            raise
+        assert first is not None  # a document has at least its head
+        return StreamedJson(first, handoff)
 
+    route = api.routes[-1]
+    assert isinstance(route, RenderRoute)
+    route.pool = pool
     return api
