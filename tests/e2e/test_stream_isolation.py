@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,10 +13,14 @@ from typing import Any
 
 import httpx
 import pytest
+import uvicorn
 import websockets
 from websockets.asyncio.client import ClientConnection, connect
 
-from .servers import Service
+from asymface.api import create_app, stream
+from asymface.settings import Settings
+
+from .servers import Service, free_port
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -120,3 +125,37 @@ def test_silent_sockets_filling_the_limit_are_closed_at_the_hello_deadline_and_a
         assert readyz(service)["stream"]["no_hello"] == 20
 
     asyncio.run(main())
+
+
+def test_the_driver_reaches_uvicorns_websocket_protocol_for_writability_and_abort(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without it the driver falls back to a timeout around each send and builds frames for stuck clients."""
+    seen: list[object] = []
+    original = stream._Wire.__init__
+
+    def spy(self: stream._Wire, websocket: Any) -> None:
+        original(self, websocket)
+        seen.append(self.protocol)
+
+    monkeypatch.setattr(stream._Wire, "__init__", spy)
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(create_app(Settings()), host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+
+        async def main() -> None:
+            deadline = time.monotonic() + 20
+            while not server.started:
+                assert time.monotonic() < deadline, "uvicorn did not start"
+                await asyncio.sleep(0.05)
+            async with connect(f"ws://127.0.0.1:{port}/v1/stream") as ws:
+                await ws.send(json.dumps({"type": "hello"}))
+                assert (await _recv(ws))["type"] == "ready"
+
+        asyncio.run(main())
+    finally:
+        server.should_exit = True
+        thread.join(10)
+    assert len(seen) == 1 and seen[0] is not None and hasattr(seen[0], "writable"), seen
