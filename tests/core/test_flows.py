@@ -644,3 +644,16 @@ def test_bank_equals_each_flow_alone_for_random_flows(docs: list[dict[str, Any]]
         np.testing.assert_allclose(got.vad[:, n], alone.vad, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.bias[:, n], alone.bias, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got.inter_face[:, n], alone.inter_face, rtol=0, atol=1e-12)
+
+
+def test_a_keyword_longer_than_any_lexicon_word_is_refused_before_the_lexicon_is_asked() -> None:
+    asked: list[str] = []
+
+    def counting(word: str) -> tuple[float, float, float]:
+        asked.append(word)
+        raise AssertionError("the lexicon must not be asked")
+
+    doc = {"left": [{"t": 0, "emotion": {"keyword": "x" * 201}}]}
+    with pytest.raises(InvalidFlow, match="at most 200 characters"):
+        parse_flow(doc, counting)
+    assert asked == []

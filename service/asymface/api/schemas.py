@@ -19,6 +19,7 @@ from ..core.asymmetry import (
     WEIGHT_RANGE,
 )
 from ..core.flows import MAX_SECONDS
+from ..core.lexicon import MAX_KEYWORD_CHARS
 from ..core.mapping import FitMethod
 from ..core.parts import FPA_COUNT
 
@@ -64,7 +65,7 @@ class Emotion(Edits):
 
     model_config = ConfigDict(json_schema_extra=_ONE_OF_KEYWORD_OR_VAD)
 
-    keyword: Annotated[str, Field(min_length=1, max_length=200)] | None = None
+    keyword: Annotated[str, Field(min_length=1, max_length=MAX_KEYWORD_CHARS)] | None = None
     vad: Vad | None = None
 
     @model_validator(mode="after")

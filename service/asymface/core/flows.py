@@ -66,6 +66,7 @@ from .asymmetry import (
     compose,
 )
 from .errors import InvalidFlow, InvalidParameter, UnknownKeyword, shown
+from .lexicon import MAX_KEYWORD_CHARS
 from .mapping import check_beta
 
 __all__ = [
@@ -821,8 +822,9 @@ class _Parser:
         return (v, a, d)
 
     def keyword(self, raw: object, path: str) -> tuple[float, float, float]:
-        if not isinstance(raw, str) or not raw.strip():
-            raise InvalidFlow(f"{path} must be a non-empty string, got {shown(raw)}")
+        if not isinstance(raw, str) or not raw.strip() or len(raw) > MAX_KEYWORD_CHARS:
+            limit = MAX_KEYWORD_CHARS
+            raise InvalidFlow(f"{path} must be a non-empty string of at most {limit} characters, got {shown(raw)}")
         if raw not in self.resolved:
             try:
                 vad = self.resolve(raw)

@@ -35,6 +35,9 @@ from .samples import TABLE1_SAMPLES
 Vad = tuple[float, float, float]
 
 BUILTIN_SOURCE = "paper"
+#: The longest keyword looked up anywhere (a side, a flow key): longer ones are refused before any lexicon scan,
+#: whose suggestions cost time in proportion to the word's length.
+MAX_KEYWORD_CHARS = 200
 
 
 @dataclass(frozen=True, slots=True)

@@ -48,6 +48,7 @@ from ..core.asymmetry import (
 )
 from ..core.errors import InvalidParameter, InvalidVad, UnknownKeyword, shown, shown_key
 from ..core.flows import DEFAULT_EASE, EASES
+from ..core.lexicon import MAX_KEYWORD_CHARS
 from ..core.mapping import predict
 from ..core.parts import SYMMETRIC
 from .outputs import Regions4, parse_regions
@@ -262,8 +263,8 @@ def _emotion(raw: object, path: str, resolve: Resolver) -> tuple[tuple[float, fl
         raise InvalidParameter(path, given, "must give exactly one of 'keyword' or 'vad'")
     if "keyword" in f:
         word = f["keyword"]
-        if not isinstance(word, str) or not 1 <= len(word) <= 200:
-            raise InvalidParameter(f"{path}.keyword", word, "must be a string of 1 to 200 characters")
+        if not isinstance(word, str) or not 1 <= len(word) <= MAX_KEYWORD_CHARS:
+            raise InvalidParameter(f"{path}.keyword", word, f"must be a string of 1 to {MAX_KEYWORD_CHARS} characters")
         try:
             v, a, d = resolve(word)
         except UnknownKeyword as exc:
