@@ -150,6 +150,8 @@ def test_refused_hosts_are_not_remembered_and_the_memory_is_bounded() -> None:
     assert not guard.served(b"evil.example") and guard.seen == set()
     assert all(guard.served(b"localhost:%d" % port) for port in range(5000))
     assert guard.served(b"LOCALHOST:1") and 0 < len(guard.seen) <= 1024
+    guard.seen.clear()
+    assert guard.served(b"localhost:" + b"0" * 1000) and guard.seen == set()
 
 
 # WebSocket handshakes: Host first, then Origin.
@@ -199,6 +201,25 @@ def test_a_same_origin_stream_is_accepted(default: TestClient, host: str, origin
 def test_a_stream_without_origin_is_accepted(default: TestClient) -> None:
     # Not a browser: nothing a web page could abuse.
     assert ready(default, {"host": "127.0.0.1:8000"})["type"] == "ready"
+
+
+def test_without_denial_responses_a_refused_handshake_is_closed_before_accepting() -> None:
+    # A server without the websocket.http.response extension: closing unaccepted makes it answer 403.
+    sent: list[dict[str, Any]] = []
+
+    async def app(scope: Any, receive: Any, send: Any) -> None:  # pragma: no cover - never reached
+        raise AssertionError("the guard let it through")
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "websocket.connect"}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    guard = HostGuard(app, frozenset(LOOPBACK_HOSTS), frozenset())
+    headers = [(b"host", b"localhost:8000"), (b"origin", b"http://evil.example")]
+    asyncio.run(guard({"type": "websocket", "path": "/v1/stream", "headers": headers}, receive, send))
+    assert sent == [{"type": "websocket.close", "code": 1008}]
 
 
 # CORS.

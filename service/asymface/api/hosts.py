@@ -32,6 +32,7 @@ CORS_HEADERS = ("Authorization", "X-API-Key", "Content-Type")
 EXPOSED_HEADERS = ("X-Asymface-Frames", "X-Asymface-Fps", "X-Asymface-Start", "Retry-After", "WWW-Authenticate")
 
 _SEEN_MAX = 1024
+_SEEN_LENGTH = 128
 
 _repr = reprlib.Repr()
 _repr.maxstring = 80  # a Host or Origin header is the client's text: bounded before it goes into a message
@@ -98,7 +99,8 @@ class HostGuard:
         self.suffixes = tuple(h[1:].encode("ascii") for h in hosts or () if h.startswith("*."))
         self.origins = None if origins is None else frozenset(o.encode("ascii") for o in origins)
         # Host header values already found served, port and case as sent ("127.0.0.1:8000"): the way through is
-        # one set lookup. Bounded, since a client picks the port and case; a refused value is never kept.
+        # one set lookup. Bounded in count and length, since a client picks the port and the case (and the port
+        # is not parsed); a refused value is never kept.
         self.seen: set[bytes] = set()
 
     def served(self, host: bytes) -> bool:
@@ -109,7 +111,7 @@ class HostGuard:
         # The port goes: after `]` for an IPv6 literal, else after the first colon.
         name = (host[: host.find(b"]") + 1] if host[:1] == b"[" else host.partition(b":")[0]).lower()
         if name in hosts or (self.suffixes and name.endswith(self.suffixes)):
-            if len(self.seen) < _SEEN_MAX:
+            if len(self.seen) < _SEEN_MAX and len(host) <= _SEEN_LENGTH:
                 self.seen.add(host)
             return True
         return False
