@@ -81,7 +81,7 @@ LOOP: dict[str, Any] = {"left": [key(0, "sad", "linear"), key(1.5, "happy")], "l
 CASES = [
     pytest.param({"flow": FLOW, "fps": 4}, id="inline-no-outputs"),
     pytest.param({"flow": FLOW, "fps": 60}, id="offloaded-no-outputs"),  # 1801 frames
-    pytest.param({"flow": FLOW, "fps": 3, "outputs": ALL}, id="all-outputs"),  # 91: one partial chunk
+    pytest.param({"flow": FLOW, "fps": 3, "outputs": ALL}, id="all-outputs"),  # 91 frames: 2 chunks of 32 and 27
     pytest.param(
         {
             "flow": FLOW,
@@ -94,7 +94,7 @@ CASES = [
             "symmetric_source": "mean",
             "bias_valence_weight": 0.4,
         },
-        id="targets-regions-speaking",  # 439 frames: 3 chunks and 55
+        id="targets-regions-speaking",  # 439 frames: 13 chunks of 32 and 23
     ),
     pytest.param(
         {"flow": FLOW, "fps": 30, "outputs": [{"target": "vrm", "version": "0"}, "mpeg4"], "speaking": True},
@@ -281,7 +281,7 @@ def made(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     return sizes
 
 
-LONG = {"flow": FLOW, "fps": 60, "outputs": ALL}  # 1801 frames in 15 output chunks and the arrays' 8
+LONG = {"flow": FLOW, "fps": 60, "outputs": ALL}  # 1801 frames: the arrays in 7 chunks, the outputs in 57
 
 
 def test_a_client_that_stops_reading_stops_the_thread(made: list[int]) -> None:

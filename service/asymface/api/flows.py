@@ -58,9 +58,11 @@ INLINE_FRAMES = 300
 #: Numbers per chunk of the t, vad and fpa arrays: ~0.5 ms of orjson, ~300 KB of JSON.
 ARRAY_NUMBERS = 16_384
 #: Frames per chunk of `outputs`: plan.render's Python work (which yields the GIL every switch interval) is
-#: ~5 ms at six targets, its longest C calls (orjson over the chunk's dicts, tolist) ~1 ms, ~400 KB of JSON.
-#: Smaller chunks pay plan.render's fixed cost (~0.7 ms a call) more often.
-OUTPUT_FRAMES = 128
+#: ~2 ms at six targets, its longest C calls (orjson over the chunk's dicts, tolist) ~0.3 ms, ~100 KB of JSON.
+#: Not more: the dicts of a chunk live until it is encoded, and the more of them the collector finds alive the
+#: more reach its oldest generation, whose full collections (~30 ms over this process's heap, holding the GIL)
+#: came 8 times a maximal render at 128 frames, 2 or 3 times at 32. Not less: plan.render costs ~0.5 ms a call.
+OUTPUT_FRAMES = 32
 #: Chunks made and not yet sent, the one being sent included: the thread makes the next while the loop sends.
 AHEAD = 2
 #: A client that takes no chunk for this long loses its render: its thread stops and frees its slot.
