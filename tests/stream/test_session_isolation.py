@@ -15,7 +15,7 @@ from asymface.stream.pose import parse_target
 from asymface.stream.protocol import CLOSE_POLICY
 from asymface.stream.session import INLINE_JSON_BYTES, FrameJob, Limits, StreamSession
 
-from .helpers import crowd, resolve
+from .helpers import crowd, flow, resolve
 
 T0 = 1_000_000.0
 
@@ -138,3 +138,50 @@ def test_json_avatars_in_chunks_is_exactly_one_dumps(n: int) -> None:
         {i: {"left": s[0], "right": s[1], "outputs": o} for i, s, o in zip(ids, fpa.tolist(), outputs, strict=True)}
     )
     assert json_avatars(ids, fpa, outputs) == with_outputs
+
+
+def _flow_crowd(n: int) -> tuple[Crowd, Any, list[str]]:
+    c, writer = crowd()
+    ids = [f"f{i}" for i in range(n)]
+    for k, avatar_id in enumerate(ids):
+        doc = {"left": [{"t": 0, "emotion": {"vad": [0.1, 0.2, 0.3]}}, {"t": 1 + k % 5, "emotion": {"keyword": "sad"}}]}
+        writer.play(avatar_id, flow({**doc, "loop": True}), T0 - 1)
+    return c, writer, ids
+
+
+def test_a_big_flowbank_refresh_is_a_bank_job_and_the_frames_equal_those_built_inline() -> None:
+    c, writer, ids = _flow_crowd(300)
+    sessions = []
+    for inline in (100, 10**9):
+        s = StreamSession(c, resolve, T0, Limits(inline_bank_flows=inline))
+        send(s, T0, type="hello", encoding="binary", fps=10)
+        send(s, T0, type="subscribe", avatars=ids)
+        sessions.append(s)
+    job_session, inline_session = sessions
+    assert inline_session.bank_jobs() == []
+
+    def tick(t: float) -> list[Any]:
+        jobs = job_session.bank_jobs()
+        for job in jobs:
+            job_session.install_bank(job, job.run())
+        assert job_session.bank_jobs() == []
+        assert job_session.advance(t) == inline_session.advance(t)
+        return jobs
+
+    assert len(tick(T0 + 0.01)) == 1  # the first bank: 300 flows packed off the loop
+    assert tick(T0 + 0.1) == []  # nothing changed: no job
+    writer.play(ids[7], flow({"left": [{"t": 0, "emotion": {"keyword": "happy"}}]}), T0 + 0.15)
+    (update,) = tick(T0 + 0.2)  # one flow replaced: the 300-column copy off the loop too
+    assert update.size == 300
+
+
+def test_a_bank_job_for_ids_since_replaced_is_not_installed() -> None:
+    c, _, ids = _flow_crowd(300)
+    s = StreamSession(c, resolve, T0, Limits(inline_bank_flows=100))
+    send(s, T0, type="hello", encoding="binary", fps=10)
+    send(s, T0, type="subscribe", avatars=ids)
+    (job,) = s.bank_jobs()
+    send(s, T0, type="unsubscribe", avatars=ids[:10])
+    s.install_bank(job, job.run())
+    (again,) = s.bank_jobs()  # still stale: the job's bank was for the old ids
+    assert again.at.size == 290

@@ -45,6 +45,9 @@ INLINE_MESSAGE_CHARS = 1 << 16
 #: session sends no other for B / SEND_PACE s. Encoding, framing and writing a frame copies it about three
 #: times on the loop, so 256 MB/s keeps a 35 MB frame's cost to a few percent of the loop's time.
 SEND_PACE = 256 * 1024 * 1024
+#: A session whose advance() took the loop longer than this (seconds) is held LOOP_SHARE_WAIT times as long.
+LOOP_SHARE_FREE_S = 0.002
+LOOP_SHARE_WAIT = 3.0
 #: Seconds between the send-timeout closing frame and the abort that frees the connection's buffers.
 ABORT_GRACE_S = 1.0
 #: A session subscribed to more avatars than this is asked about every write instead of being indexed.
@@ -344,7 +347,19 @@ async def drive(
                         await asyncio.wait_for(writable.wait(), send_timeout_s)
                     except TimeoutError:
                         raise _Stalled from None
-                messages = advance(clock() + offset)
+                for _ in range(3):  # heavy FlowBank refreshes off the loop; a third change in a row is done inline
+                    bank_jobs = session.bank_jobs()
+                    if not bank_jobs:
+                        break
+                    for bank_job in bank_jobs:
+                        session.install_bank(bank_job, await jobs.run(bank_job.run))
+                begun = clock()
+                messages = advance(begun + offset)
+                spent = clock() - begun
+                if spent > LOOP_SHARE_FREE_S:
+                    # A frame that took the loop `spent` (a huge binary subscription's faces): the session waits
+                    # LOOP_SHARE_WAIT times as long before its next, so it takes at most a quarter of the loop
+                    session.hold(begun + offset + spent * (1 + LOOP_SHARE_WAIT))
                 if messages:
                     await send_all(messages)
                 flushed.set()

@@ -54,6 +54,7 @@ from .pose import NEUTRAL_POSE, POSE_SIZE, Target, blend, ease_weight, faces
 __all__ = [
     "AVATAR_ID_PATTERN",
     "AvatarState",
+    "BankJob",
     "Crowd",
     "TooManyAvatars",
     "UnknownAvatar",
@@ -503,6 +504,7 @@ class View:
         self._slice: slice | None = None
         self._bank_key: tuple[int, int] = (-1, -1)
         self._bank: FlowBank | None = None
+        self._ids_version = 0  # changes with set_ids: a BankJob made for other ids is not installed
         # Cache, with _bank: positions (in the view) of its flow rows, their flow serials and start times (one
         # per bank column, 16 bytes each); checked when the crowd's (generation, flows_generation) changes.
         self._flow_at = np.zeros(0, dtype=np.intp)
@@ -518,6 +520,7 @@ class View:
 
     def set_ids(self, ids: Sequence[str]) -> None:
         self._ids = list(ids)
+        self._ids_version += 1
         self._generation = -1
         self._bank_key = (-1, -1)
         self._bank = None  # positions change meaning with the ids: nothing of the old bank can serve
@@ -608,12 +611,42 @@ class View:
 
     def _update_bank(self, rows: np.ndarray) -> None:
         """Bring the bank to the crowd's flows at `rows`, reusing the columns whose (position, serial) held."""
+        job = self._bank_job(rows)
+        self._install(job, job.run())
+
+    def bank_job(self, max_inline: int) -> BankJob | None:
+        """When the view's FlowBank is out of date and bringing it up to date touches more than `max_inline`
+        flows (packing new ones, or copying a bank's tables): the work as a BankJob for a worker thread, to
+        hand back with install(). None when the bank is current or cheap to update where it is used."""
+        c = self.crowd
+        if not c.flow_count or (c.generation, c.flows_generation) == self._bank_key:
+            return None
+        job = self._bank_job(self.rows)
+        if job.size <= max_inline:
+            return None
+        job.view = self
+        return job
+
+    def install(self, job: BankJob, bank: FlowBank | None) -> None:
+        """Take the bank a BankJob built (job.run()), unless the view's ids changed meanwhile; if the crowd's
+        flows changed meanwhile, the next sample updates it from there (reusing its columns)."""
+        if job.ids_version == self._ids_version:
+            self._install(job, bank)
+
+    def _bank_job(self, rows: np.ndarray) -> BankJob:
         c = self.crowd
         at = np.flatnonzero(c.has_flow[rows])
         serial = c.flow_serial[rows[at]]
+        # A flow's start changes only with a write of its avatar, which gives it a new serial.
+        job = BankJob((c.generation, c.flows_generation), self._ids_version, at, serial, c.start[rows[at]])
         bank = self._bank
-        if bank is None or not at.size:
-            self._bank = FlowBank([c.flow_of(int(rows[p])) for p in at.tolist()]) if at.size else None
+        if not at.size:
+            return job
+        if bank is None:
+            # The flows are gathered in run(), from a copy of the state list (one C-level copy): states never
+            # change, and a write meanwhile replaces a list slot, not the object a row held.
+            job.gather = (c._states.copy(), rows[at])
+            job.size = at.size
         elif not np.array_equal(at, self._flow_at) or not np.array_equal(serial, self._flow_serial):
             # Column of each flow position in the old bank, kept where the same flow state sits there still.
             col = np.minimum(np.searchsorted(self._flow_at, at), self._flow_at.size - 1)
@@ -627,10 +660,44 @@ class View:
                 flows = old.take(source).tolist()  # -1 takes the trailing None, replaced below
             for i in fresh.tolist():
                 flows[i] = c.flow_of(int(rows[at[i]]))
-            self._bank = bank.update(flows, source)
-        self._flow_at, self._flow_serial = at, serial
-        # A flow's start changes only with a write of its avatar, which gives it a new serial.
-        self._flow_start = c.start[rows[at]]
+            job.bank, job.flows, job.source, job.size = bank, flows, source, len(flows)
+        else:
+            job.bank = bank  # the same flows in the same columns: the bank holds
+        return job
+
+    def _install(self, job: BankJob, bank: FlowBank | None) -> None:
+        self._bank = bank
+        self._bank_key = job.key
+        self._flow_at, self._flow_serial, self._flow_start = job.at, job.serial, job.start
+
+
+class BankJob:
+    """A view's FlowBank brought up to date, as data: run() (thread-safe: it reads only the flows and the old
+    bank, which never change) makes the bank; View.install takes it. `size` is the flows it packs or copies."""
+
+    __slots__ = ("at", "bank", "flows", "gather", "ids_version", "key", "serial", "size", "source", "start", "view")
+
+    def __init__(
+        self, key: tuple[int, int], ids_version: int, at: np.ndarray, serial: np.ndarray, start: np.ndarray
+    ) -> None:
+        self.key, self.ids_version = key, ids_version
+        self.at, self.serial, self.start = at, serial, start
+        self.bank: FlowBank | None = None  # the bank to update (or that holds, with flows None)
+        self.flows: list[Flow] | None = None
+        self.source: np.ndarray | None = None  # with bank and flows: FlowBank.update's source
+        self.gather: tuple[list[AvatarState | None], np.ndarray] | None = None  # (states, rows) of a new bank
+        self.size = 0
+        self.view: View | None = None  # set by View.bank_job: where the bank goes (run() never touches it)
+
+    def run(self) -> FlowBank | None:
+        if self.gather is not None:
+            states, rows = self.gather
+            return FlowBank([states[row].flow for row in rows.tolist()])
+        if self.flows is None:
+            return self.bank
+        if self.bank is None or self.source is None:
+            return FlowBank(self.flows)
+        return self.bank.update(self.flows, self.source)
 
 
 def evaluate(views: Sequence[View], t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -55,9 +55,9 @@ import numpy as np
 
 from ..core.asymmetry import BIAS_VALENCE_WEIGHT_RANGE, DEFAULT_BIAS_VALENCE_WEIGHT
 from ..core.errors import AsymfaceError
-from ..core.flows import MAX_KEYFRAMES, MAX_SECONDS, parse_flow
+from ..core.flows import MAX_KEYFRAMES, MAX_SECONDS, FlowBank, parse_flow
 from ..core.retarget import Profile, builtin_profiles
-from .crowd import AvatarState, Crowd, View, evaluate
+from .crowd import AvatarState, BankJob, Crowd, View, evaluate
 from .frames import (
     FLAG_CHANGES_ONLY,
     FLOATS_PER_AVATAR,
@@ -132,6 +132,8 @@ class Limits:
     hello_timeout_s: float = 5.0
     #: Full or changes_only JSON frames of more avatars than this are encoded off the loop (a FrameJob).
     inline_json_avatars: int = 1000
+    #: A FlowBank refresh that packs or copies more flows than this is built off the loop (bank_jobs).
+    inline_bank_flows: int = 2000
 
 
 class FrameJob:
@@ -482,6 +484,20 @@ class StreamSession:
         The driver holds a session whose frames are large for as long as sending one costs the loop, so a
         big subscriber's frame rate falls with its size instead of the loop's time for everyone else."""
         self._held_until = until
+
+    def bank_jobs(self) -> list[BankJob]:
+        """The FlowBank refreshes the next frame needs that are too big for the event loop (a subscription to
+        thousands of flow avatars, or a write to one of them): the driver runs each job.run() in a worker
+        thread and hands the bank to install_bank() before advance(). Empty when nothing is heavy."""
+        if not self._streaming or not (self.crowd.flow_count or self._own.flow_count):
+            return []
+        limit = self.limits.inline_bank_flows
+        return [job for job in (view.bank_job(limit) for view in self._views()) if job is not None]
+
+    def install_bank(self, job: BankJob, bank: FlowBank | None) -> None:
+        """Take a bank job.run() made (see bank_jobs)."""
+        if job.view is not None:
+            job.view.install(job, bank)
 
     @property
     def replies_pending(self) -> bool:
