@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import asyncio
 import math
+import socket
 import threading
+import time
 from collections.abc import Generator
 from typing import Any
 
+import httpx
 import numpy as np
 import orjson
 import pytest
@@ -25,6 +28,7 @@ from asymface.core.retarget import load_profiles
 from asymface.core.samples import PUBLISHED_BETA
 from asymface.settings import Settings
 
+from ..serving import serve
 from ..stream.helpers import resolve
 
 PROFILES = load_profiles(None)
@@ -342,3 +346,27 @@ def test_a_client_that_leaves_ends_the_job_at_the_next_chunk(made: list[int]) ->
         assert not any(m.get("more_body") is False for m in client.messages)  # left incomplete, never "whole"
 
     asyncio.run(main())
+
+
+# --- a real server -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.e2e
+def test_on_uvicorn_a_reader_that_stops_holds_its_slot_and_one_that_leaves_frees_it() -> None:
+    body = orjson.dumps({**LONG, "fps": 1000, "end": 35.999})  # 36,000 frames, ~125 MB: more than any buffer
+    with serve({"ASYMFACE_RENDER_WORKERS": "1", "ASYMFACE_RENDER_QUEUE": "0"}) as base:
+        port = int(base.rsplit(":", 1)[1])
+        reader = socket.create_connection(("127.0.0.1", port), timeout=WAIT_S)
+        try:
+            head = b"POST /v1/flows/render HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+            reader.sendall(head + b"Content-Length: %d\r\n\r\n" % len(body) + body)
+            assert reader.recv(12) == b"HTTP/1.1 200"  # the render runs, then this client reads no more
+            r = httpx.post(f"{base}/v1/flows/render", json=BIG, timeout=WAIT_S)
+            assert r.status_code == 503 and r.json()["error"] == "busy"  # its slot is held, not its output
+        finally:
+            reader.close()
+        deadline = time.monotonic() + WAIT_S
+        while (r := httpx.post(f"{base}/v1/flows/render", json=BIG, timeout=WAIT_S)).status_code == 503:
+            assert time.monotonic() < deadline, "the render of a client that left still holds the pool"
+            time.sleep(0.05)
+        assert r.status_code == 200 and r.content == single_shot(BIG)[0]
