@@ -2,8 +2,8 @@
 
 Only measures and prints one table; tests/test_soak.py runs --short for the outcomes that are not timings.
 
-    .venv/bin/python bench/soak.py                  # every attack, W = 10 s, about 5 minutes
-    .venv/bin/python bench/soak.py --short          # smaller attacks, W = 3 s, about 2 minutes
+    .venv/bin/python bench/soak.py                  # every attack, W = 10 s, about 3 minutes
+    .venv/bin/python bench/soak.py --short          # smaller attacks, W = 3 s, about 90 s
     .venv/bin/python bench/soak.py --only fuzz,silent --window 5
 
 One `asymface serve` (log level info, its output kept in a file for the traceback count) runs on a free
@@ -184,7 +184,13 @@ class Service:
         raise RuntimeError(f"the server was not ready after {START_TIMEOUT_S:g} s:\n{self.tail()}")
 
     def alive(self) -> bool:
-        return self.proc.poll() is None
+        """Running and answering /healthz (a server shutting down still runs, but has closed its port)."""
+        if self.proc.poll() is not None:
+            return False
+        try:
+            return httpx.get(self.base + "/healthz", timeout=5, trust_env=False).status_code == 200
+        except httpx.HTTPError:
+            return False
 
     def rss_kb(self) -> int | None:
         with contextlib.suppress(OSError):
@@ -1167,7 +1173,9 @@ class Soak:
         row.verdict = "PASS" if passed else "FAIL"
         row.notes = row.facts.pop("notes")
         if not service.alive():
-            row.notes += f"; SERVER EXITED ({service.proc.returncode})"
+            code = service.proc.poll()
+            row.facts["server_down"] = True
+            row.notes += "; SERVER DOWN after the attack" + (f" (exit {code})" if code is not None else "")
         return row
 
     async def run(self, chosen: list[Attack], window: float) -> list[Row]:
@@ -1238,7 +1246,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--probe", action="store_true", help=argparse.SUPPRESS)  # the probe process itself
     args = p.parse_args(argv)
     if args.probe:
-        with client_runner() as runner:
+        with contextlib.suppress(KeyboardInterrupt), client_runner() as runner:  # a Ctrl-C reaches it too
             runner.run(probe_process())
         return 0
     scale = SHORT if args.short else FULL
@@ -1256,6 +1264,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             with client_runner() as runner:
                 rows = runner.run(soak.run(chosen, window))
+        except KeyboardInterrupt:
+            print("soak: interrupted; every process it started is stopped")
+            return 130
         finally:
             soak.close()
         for line in table(rows):

@@ -50,6 +50,7 @@ def test_short_soak_exits_0_with_one_table_row_per_attack(soak: Any) -> None:
     skipped = sum(rows[label]["verdict"] == "SKIP" for label in LABELS)
     assert passed + failed + skipped == len(LABELS)
     assert all(rows[label]["verdict"] != "ERROR" for label in LABELS)
+    assert not [label for label in LABELS if rows[label]["facts"].get("server_down")]  # no attack takes it down
 
 
 @pytest.mark.parametrize("label", ["render, maximal", "render, 4 at once"])
