@@ -1104,6 +1104,7 @@ def attacks(scale: Scale, window: float) -> list[Attack]:
 @dataclass
 class Row:
     label: str
+    server: str = "-"  # which server (the RSS lines' #N): a new number is a restart for other settings
     window: float = 0.0
     quiet: dict[str, Any] = field(default_factory=dict)
     attack: dict[str, Any] = field(default_factory=dict)
@@ -1154,6 +1155,7 @@ class Soak:
                 old.stop()
         else:
             service = self.ensure(attack.env)
+        row.server = service.label.split()[0]
         assert self.probe is not None
         self.probe.target(service, attack.key)
         ctx = Context(service, self.scale, self.redis)
@@ -1202,7 +1204,7 @@ class Soak:
 
 
 def table(rows: list[Row]) -> list[str]:
-    head = ["attack", "window s", "quiet worst ms", "attack worst ms", "delta ms", "verdict", "frames q/a"]
+    head = ["attack", "server", "window s", "quiet worst ms", "attack worst ms", "delta ms", "verdict", "frames q/a"]
     head += ["probe drops", "tracebacks", "notes"]
     lines = []
     for r in rows:
@@ -1214,11 +1216,12 @@ def table(rows: list[Row]) -> list[str]:
             cells += [str(r.tracebacks)]
         else:
             cells = ["-", "-", "-", r.verdict, "-", "-", "-"]
-        lines.append([r.label, f"{r.window:g}" if r.window else "-", *cells, r.notes])
+        lines.append([r.label, r.server, f"{r.window:g}" if r.window else "-", *cells, r.notes])
     widths = [max(len(row[i]) for row in [head, *lines]) for i in range(len(head) - 1)]
 
     def text(row: list[str]) -> str:
-        cells = [c.ljust(w) if i in (0, 5) else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths, strict=False))]
+        left = (0, 1, 6)  # attack, server, verdict; the figures align right
+        cells = [c.ljust(w) if i in left else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths, strict=False))]
         return "| " + " | ".join([*cells, row[-1]]) + " |"
 
     rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|" + "-" * (len(head[-1]) + 2) + "|"
