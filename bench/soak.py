@@ -723,6 +723,7 @@ async def silent(ctx: Context, until: float) -> dict[str, Any]:
             task.cancel()
         for ws in socks:
             ws.transport.abort()
+        await asyncio.gather(*watchers, return_exceptions=True)
     bound = ctx.scale.hello_timeout_s + 1
     codes = Counter(str(code) for _, code in closes)
     facts: dict[str, Any] = {
@@ -848,7 +849,7 @@ class FuzzConnection:
     def __init__(self, ws: ClientConnection, replies: Counter[str]) -> None:
         self.ws = ws
         self.replies = replies
-        self.hello = False
+        self.used = False  # a message of the fuzz was sent on it
         self.ours = False  # we closed it ourselves (to start a hello-less one): not counted as the server's
         self.ready = asyncio.get_running_loop().create_future()
         self.reader = asyncio.ensure_future(self._read())
@@ -909,7 +910,9 @@ async def fuzz(ctx: Context, until: float) -> dict[str, Any]:
             if conn is not None and conn.closed:
                 await settle(conn, last)
                 conn = None
-            if conn is not None and message.first and conn.hello:
+            # A first message needs a connection that has said nothing; any other one, a session that is ready
+            # (a mutated hello may have left none): else this connection is done with, and a fresh one opens.
+            if conn is not None and conn.used and (message.first or not conn.ready.done()):
                 await retire(conn, ours=True)
                 conn = None
             if conn is None:
@@ -921,13 +924,12 @@ async def fuzz(ctx: Context, until: float) -> dict[str, Any]:
                     continue
                 connects += 1
                 if not message.first:
-                    await conn.ws.send(json.dumps(VALID["hello"]))
-                    conn.hello = True
-                    with contextlib.suppress(TimeoutError):
+                    with contextlib.suppress(ConnectionClosed, TimeoutError):
+                        await conn.ws.send(json.dumps(VALID["hello"]))
                         await asyncio.wait_for(asyncio.shield(conn.ready), 5)
             try:
                 await conn.ws.send(message.payload)
-                conn.hello = True
+                conn.used = True
                 sent += 1
                 last = message
             except ConnectionClosed:
@@ -952,9 +954,10 @@ async def fuzz(ctx: Context, until: float) -> dict[str, Any]:
         "close_1011": closes.get("1011", 0),
     }
     unknown = sorted(c for c in closes if not c.isdigit() or int(c) not in CLOSE_CODES)
+    by_code = [f"{code}x{n} (after {counts(closed_by.get(code, {}))})" for code, n in sorted(closes.items())]
     notes = [
         f"{sent}/{len(messages)} sent on {connects} connections",
-        f"closes {counts(closes)}",
+        f"closes {', '.join(by_code) or 'none'}",
         f"1011 x{facts['close_1011']}",
         f"errors {sum(v for k, v in replies.items() if k.startswith('error'))}",
     ]
