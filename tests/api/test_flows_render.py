@@ -154,3 +154,10 @@ def test_the_key_time_maximum_is_the_servers_setting(last: float, status: int) -
         assert r.json()["error"] == "invalid_flow" and "max_seconds (3600)" in r.json()["detail"]
     with TestClient(create_app(Settings(max_flow_seconds=7200))) as c:  # a server may raise it past the schema's
         assert c.post("/v1/flows/render", json={"flow": flow, "fps": 1, "start": 3599}).status_code == 200
+
+
+def test_an_end_near_the_float_maximum_is_a_422_naming_end(client: TestClient) -> None:
+    body = {"flow": {"left": [{"t": 0, "emotion": {"keyword": "happy"}}]}, "fps": 1000, "end": 1.7e308}
+    r = client.post("/v1/flows/render", json=body)
+    assert r.status_code == 422 and r.json()["error"] == "invalid_parameter"
+    assert "more than 2^53 frames" in r.json()["detail"]

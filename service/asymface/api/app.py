@@ -5,6 +5,7 @@ No module-level app and no settings read at import; uvicorn calls `asymface.api.
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 from fastapi import FastAPI
@@ -83,5 +84,13 @@ def create_app(settings: Settings) -> FastAPI:
 
 
 def factory() -> FastAPI:
-    """For `uvicorn --factory asymface.api.app:factory`: settings from the environment."""
-    return create_app(Settings())
+    """For `uvicorn --factory asymface.api.app:factory`: settings from the environment.
+
+    The objects made at start (the lexicon, the profiles, the routes: hundreds of thousands with a real
+    lexicon) are frozen out of the cyclic collector: a full collection then scans only what requests and
+    streams made since, instead of holding the GIL for tens of ms over everything, every thread included.
+    """
+    app = create_app(Settings())
+    gc.collect()
+    gc.freeze()
+    return app

@@ -307,10 +307,12 @@ def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Map
         if end < start:
             raise InvalidParameter("end", end, f"must be >= start ({start:g})")
         # A small tolerance so that an end on the grid is included despite rounding (2.0 * 60 frames).
-        count = math.floor((end - start) * req.fps + 1e-9) + 1
+        span = (end - start) * req.fps + 1e-9  # inf for ends near the float maximum: no int of it then
+        count = math.floor(span) + 1 if span < 2**53 else 2**53
         if count > settings.max_render_frames:
+            many = f"{count}" if span < 2**53 else "more than 2^53"
             raise InvalidParameter(
-                "end", end, f"gives {count} frames at {req.fps} fps; at most {settings.max_render_frames} are rendered"
+                "end", end, f"gives {many} frames at {req.fps} fps; at most {settings.max_render_frames} are rendered"
             )
         binary = wants_binary(request.headers.get("accept"))
         if req.outputs and binary:  # refused before the targets are checked, as it always was

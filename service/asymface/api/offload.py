@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -63,12 +64,17 @@ class Offload:
         self._held += 1
         job = self._pool.submit(fn, *args)
         loop = asyncio.get_running_loop()
-        job.add_done_callback(lambda _: loop.call_soon_threadsafe(self._release))
+        job.add_done_callback(lambda _: self._released(loop))
         return asyncio.wrap_future(job, loop=loop)
 
     async def run(self, fn: Callable[..., T], *args: object) -> T:
         """`fn(*args)` in a thread; Busy when `workers` run and `queue` wait already."""
         return await self.submit(fn, *args)
+
+    def _released(self, loop: asyncio.AbstractEventLoop) -> None:
+        """In the worker thread, as a job ends: count it off on the loop (gone if the loop closed meanwhile)."""
+        with contextlib.suppress(RuntimeError):
+            loop.call_soon_threadsafe(self._release)
 
     def _release(self) -> None:
         self._held -= 1
