@@ -1148,8 +1148,7 @@ class Soak:
         if attack.redis_aof is not None:
             binary = shutil.which("redis-server")
             if binary is None:
-                row.verdict, row.notes = "SKIP", "redis-server is not on PATH"
-                return row
+                return Row(attack.label, verdict="SKIP", notes="redis-server is not on PATH")
             old = self.redis
             self.redis = Redis(binary, attack.redis_aof, self.logs)
             env = {**attack.env, "ASYMFACE_REDIS_URL": self.redis.url, "ASYMFACE_REDIS_PREFIX": "soak"}
