@@ -1,9 +1,21 @@
+import difflib
+import random
 from pathlib import Path
 
 import pytest
 
 from asymface.core.errors import LexiconError, UnknownKeyword
-from asymface.core.lexicon import BUILTIN, build_lexicon, load, parse_anew, parse_csv, parse_nrc_vad, parse_specs
+from asymface.core.lexicon import (
+    BUILTIN,
+    Lexicon,
+    build_lexicon,
+    load,
+    normalize_keyword,
+    parse_anew,
+    parse_csv,
+    parse_nrc_vad,
+    parse_specs,
+)
 from asymface.core.samples import TABLE1_SAMPLES
 
 
@@ -112,3 +124,43 @@ def test_warriner_loader_reads_the_real_lexicon(warriner_path: Path) -> None:
     assert jealousy.source == "warriner:warriner2013.csv"
     assert lex.lookup("happy").vad == (0.80, 0.37, 0.41)
     assert lex.lookup("happy").source == "paper"
+
+
+def _difflib_suggest(lexicon: Lexicon, word: str, limit: int = 3) -> list[str]:
+    """suggest() as difflib alone gives it: the reference the quick_ratio prefilter must equal."""
+    key = normalize_keyword(word)
+    close = difflib.get_close_matches(key, sorted(lexicon), n=limit, cutoff=0.6)
+    for entry in lexicon.search(key[:3], limit):
+        if len(close) >= limit:
+            break
+        if entry.keyword not in close:
+            close.append(entry.keyword)
+    return close
+
+
+def _mutations(words: list[str], count: int) -> list[str]:
+    rng = random.Random(7)
+    out = []
+    for _ in range(count):
+        word = list(rng.choice(words))
+        for _ in range(rng.randint(1, 3)):
+            op, i = rng.randrange(3), rng.randrange(len(word) + 1)
+            ch = rng.choice("abcdefghijklmnopqrstuvwxyzé- ")
+            if op == 0:
+                word.insert(i, ch)
+            elif word and i < len(word):
+                word[i] = ch if op == 1 else ""
+        out.append("".join(word) or "q")
+    return out
+
+
+def test_suggestions_equal_difflib_over_the_whole_built_in_lexicon() -> None:
+    lexicon = build_lexicon()
+    for word in [*_mutations(sorted(lexicon), 300), "zzz", "x" * 200, "ÿ"]:
+        assert lexicon.suggest(word) == _difflib_suggest(lexicon, word), word
+
+
+def test_suggestions_equal_difflib_over_the_whole_real_lexicon(warriner_path: Path) -> None:
+    lexicon = build_lexicon(f"warriner:{warriner_path}")
+    for word in _mutations(sorted(lexicon), 60):
+        assert lexicon.suggest(word) == _difflib_suggest(lexicon, word), word

@@ -1,6 +1,6 @@
 """Affective lexicons: keyword -> VAD in [-1, 1]^3. The paper's 18 words built in, loaders for real ones.
 
-Pure stdlib; files are read only when `load` is called with a path. Lookups ignore case and
+Pure (stdlib and numpy); files are read only when `load` is called with a path. Lookups ignore case and
 surrounding white space.
 
 Formats (`format:path` in ASYMFACE_LEXICONS):
@@ -25,9 +25,12 @@ import difflib
 import io
 import math
 from bisect import bisect_left
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from .errors import LexiconError, UnknownKeyword
 from .samples import TABLE1_SAMPLES
@@ -38,6 +41,8 @@ BUILTIN_SOURCE = "paper"
 #: The longest keyword looked up anywhere (a side, a flow key): longer ones are refused before any lexicon scan,
 #: whose suggestions cost time in proportion to the word's length.
 MAX_KEYWORD_CHARS = 200
+#: difflib.get_close_matches' default cutoff, which suggestions use.
+_CUTOFF = 0.6
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,6 +72,17 @@ class Lexicon(Mapping[str, Entry]):
                     entries[key] = Entry(key, vad, source)
         self._entries = entries
         self._sorted = sorted(entries)
+        # Per word, how often each character occurs: suggest() computes difflib's quick_ratio for every word
+        # at once and asks difflib only about the words that pass it (the same answer; a real lexicon's
+        # 14,000 words through difflib alone took ~60 ms, on the event loop, for each unknown keyword).
+        alphabet = sorted({ch for word in self._sorted for ch in word})
+        self._alphabet = {ch: i for i, ch in enumerate(alphabet)}
+        counts = np.zeros((len(self._sorted), len(alphabet)), dtype=np.int32)
+        for row, word in enumerate(self._sorted):
+            for ch, k in Counter(word).items():
+                counts[row, self._alphabet[ch]] = k
+        self._counts = counts
+        self._lengths = np.array([len(word) for word in self._sorted], dtype=np.float64)
 
     def __getitem__(self, word: str) -> Entry:
         return self._entries[normalize_keyword(word)]
@@ -89,7 +105,16 @@ class Lexicon(Mapping[str, Entry]):
         key = normalize_keyword(word)
         if not key:
             return []
-        close = difflib.get_close_matches(key, self._sorted, n=limit, cutoff=0.6)
+        wanted = np.zeros(len(self._alphabet), dtype=np.int32)
+        for ch, k in Counter(key).items():
+            column = self._alphabet.get(ch)
+            if column is not None:  # a character no word has matches nothing
+                wanted[column] = k
+        # difflib's quick_ratio, 2 M / (len a + len b) with M the characters in common, in its own arithmetic:
+        # an upper bound of ratio(), so get_close_matches over the words passing it is get_close_matches.
+        quick = 2.0 * np.minimum(self._counts, wanted).sum(axis=1) / (self._lengths + len(key))
+        pool = [self._sorted[i] for i in np.flatnonzero(quick >= _CUTOFF).tolist()]
+        close = difflib.get_close_matches(key, pool, n=limit, cutoff=_CUTOFF)
         for entry in self.search(key[:3], limit):
             if len(close) >= limit:
                 break
