@@ -243,3 +243,17 @@ def test_consecutive_and_scattered_rows_give_the_same_faces() -> None:
         forward = evaluate([View(c, ids)], t)[1]
         backward = evaluate([View(c, ids[::-1])], t)[1]
         np.testing.assert_array_equal(forward, backward[::-1])
+
+
+def test_sorted_ids_follow_every_write_removal_and_replacement() -> None:
+    c, w = crowd()
+    for avatar_id in ("m", "b", "z"):
+        w.set(avatar_id, target(), 0.0)
+    assert c.sorted_ids() == ["b", "m", "z"]
+    w.set("a", target(), 1.0)
+    w.set("b", target("sad"), 1.0)  # a new state, the same ids
+    assert c.sorted_ids() == ["a", "b", "m", "z"]
+    c.remove("m")
+    assert c.sorted_ids() == ["a", "b", "z"]
+    c.replace([dataclasses.replace(c.transition("q", target(), 2.0, TTL), rev=99)])
+    assert c.sorted_ids() == ["q"]

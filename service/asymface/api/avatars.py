@@ -7,7 +7,9 @@ stream.outputs.OutputPlan, the stream's too, so polling and streaming agree at t
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import itertools
 import math
 from collections.abc import AsyncIterator, Callable, Mapping
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
@@ -222,7 +224,9 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         keys.check(key_from_headers(request.headers), "read")
         now = hub.now()
         crowd = hub.crowd
-        ids = sorted(i for i in crowd if i.startswith(prefix) and i > after)
+        ordered = crowd.sorted_ids()
+        start = max(bisect.bisect_right(ordered, after), bisect.bisect_left(ordered, prefix))
+        ids = list(itertools.islice(itertools.takewhile(lambda i: i.startswith(prefix), ordered[start:]), limit + 1))
         page = ids[:limit]
         states = [s for s in (crowd.get(i, now) for i in page) if s is not None]
         moving = np.array([s.settle > now for s in states], dtype=bool)

@@ -161,6 +161,8 @@ class Crowd:
         self.flow_count = 0
         self._serials = 0  # the last flow serial given; never reset (replace keeps it), so serials never repeat
         self._watchers: set[Watcher] = set()
+        self._sorted_ids: list[str] = []
+        self._sorted_generation = -1
         self._allocate(max(capacity, 2))
 
     def _allocate(self, capacity: int) -> None:
@@ -196,6 +198,14 @@ class Crowd:
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._index)
+
+    def sorted_ids(self) -> list[str]:
+        """The ids in sorted order, for paging (a shared list: do not change it). Sorted again only once ids
+        came or went (`generation`), so paging through 100,000 avatars is a bisect a page, not a sort."""
+        if self._sorted_generation != self.generation:
+            self._sorted_ids = sorted(self._index)
+            self._sorted_generation = self.generation
+        return self._sorted_ids
 
     def get(self, avatar_id: str, now: float | None = None) -> AvatarState | None:
         """The avatar's state, or None; with `now`, an expired avatar is None even before `prune`."""
