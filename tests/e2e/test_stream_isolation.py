@@ -159,3 +159,25 @@ def test_the_driver_reaches_uvicorns_websocket_protocol_for_writability_and_abor
         server.should_exit = True
         thread.join(10)
     assert len(seen) == 1 and seen[0] is not None and hasattr(seen[0], "writable"), seen
+
+
+def test_a_keepalive_timeout_mid_stream_is_an_ordinary_close_not_an_error(tmp_path: Path) -> None:
+    service = Service(tmp_path)
+    service.argv += ["--ws-ping-interval", "0.3", "--ws-ping-timeout", "0.3"]
+    with service:
+
+        async def main() -> None:
+            ws = await connect(service.ws_url, ping_interval=None, max_size=None)
+            await ws.send(json.dumps({"type": "hello", "encoding": "json", "fps": 60}))
+            await ws.send(json.dumps({"type": "subscribe", "avatars": [f"k{i}" for i in range(2000)]}))
+            ws.transport.pause_reading()  # type: ignore[attr-defined]  # no pong: uvicorn's keepalive gives up
+            deadline = time.monotonic() + 20
+            while readyz(service)["stream"]["connections"]:
+                assert time.monotonic() < deadline, "the keepalive never closed the stream"
+                await asyncio.sleep(0.1)
+            ws.transport.abort()  # type: ignore[attr-defined]
+            await ws.close()
+
+        asyncio.run(main())
+        log = service.output()
+    assert "Traceback" not in log and "stream session failed" not in log and "ERROR" not in log, log

@@ -453,7 +453,7 @@ def router(
             if session.close is not None and session.close.reason.startswith("no hello"):
                 streams.no_hello += 1
         except (WebSocketDisconnect, OSError):
-            log.debug("stream client gone")  # an ordinary close: the client left, or a keepalive timed out
+            log.info("stream client gone mid-send")  # an ordinary close: the client left, or a keepalive timed out
         except _Stalled:
             streams.stalled += 1
             log.info("stream closed: the client accepted no frame for %g s", settings.ws_send_timeout_s)
