@@ -169,8 +169,10 @@ def test_a_keepalive_timeout_mid_stream_is_an_ordinary_close_not_an_error(tmp_pa
         async def main() -> None:
             ws = await connect(service.ws_url, ping_interval=None, max_size=None)
             await ws.send(json.dumps({"type": "hello", "encoding": "json", "fps": 60}))
-            await ws.send(json.dumps({"type": "subscribe", "avatars": [f"k{i}" for i in range(2000)]}))
-            ws.transport.pause_reading()  # type: ignore[attr-defined]  # no pong: uvicorn's keepalive gives up
+            await ws.send(json.dumps({"type": "subscribe", "avatars": ["k"]}))
+            # No pong, while the socket's buffers still take the small frames: uvicorn's keepalive gives up and
+            # closes while the stream is sending.
+            ws.transport.pause_reading()  # type: ignore[attr-defined]
             deadline = time.monotonic() + 20
             while readyz(service)["stream"]["connections"]:
                 assert time.monotonic() < deadline, "the keepalive never closed the stream"
@@ -181,3 +183,24 @@ def test_a_keepalive_timeout_mid_stream_is_an_ordinary_close_not_an_error(tmp_pa
         asyncio.run(main())
         log = service.output()
     assert "Traceback" not in log and "stream session failed" not in log and "ERROR" not in log, log
+
+
+def test_clients_closing_while_frames_flow_are_ordinary_closes(service: Service) -> None:
+    async def main() -> None:
+        for i in range(30):
+            ws = await connect(service.ws_url, max_size=None)
+            await ws.send(json.dumps({"type": "hello", "encoding": "binary", "fps": 120}))
+            await ws.send(json.dumps({"type": "subscribe", "avatars": [f"c{j}" for j in range(500)]}))
+            for _ in range(i % 4):
+                await _recv_any(ws)
+            await ws.close()
+        deadline = time.monotonic() + 20
+        while readyz(service)["stream"]["connections"]:
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.1)
+
+    asyncio.run(main())  # the fixture asserts the server logged no traceback and no failed session
+
+
+async def _recv_any(ws: ClientConnection) -> object:
+    return await asyncio.wait_for(ws.recv(), 10)
