@@ -122,6 +122,13 @@ class Settings(BaseSettings):
         0, ge=0, description="uvicorn's limit_concurrency: connections plus tasks before 503s (0: no limit)."
     )
 
+    # Batches: many faces in one request, many avatars in one write.
+    max_batch_faces: int = Field(10_000, ge=1, le=1_000_000, description="Most faces in one POST /v1/faces.")
+    max_batch_body_bytes: int = Field(
+        16 << 20, ge=1024, description="Largest body of POST /v1/faces and PUT /v1/avatars (413 above)."
+    )
+    max_bulk_avatars: int = Field(100_000, ge=1, description="Most avatars in one PUT /v1/avatars.")
+
     @field_validator("log_level", mode="before")
     @classmethod
     def _lowercase_log_level(cls, value: Any) -> Any:
