@@ -53,3 +53,35 @@ def test_the_sweep_prunes_expired_avatars(monkeypatch: pytest.MonkeyPatch) -> No
             assert "a" not in hub.crowd
 
     asyncio.run(asyncio.wait_for(main(), 10))
+
+
+def test_put_many_is_one_write_one_revision_and_one_change() -> None:
+    async def main() -> None:
+        hub = MemoryHub(Crowd(BETA), ttl_s=60)
+        await hub.put(hub.crowd.transition("a", target("happy"), 0.0, hub.ttl_s))
+        heard: list[object] = []
+        hub.crowd.watch(heard.append)
+        states = [hub.crowd.transition(i, target("sad"), 1.0, hub.ttl_s) for i in ("a", "b", "c")]
+        stored = await hub.put_many(states)
+        assert [s.rev for s in stored] == [2, 2, 2] and [s.id for s in stored] == ["a", "b", "c"]
+        assert heard == [{"a", "b", "c"}]
+        assert all(hub.crowd.get(s.id) is s for s in stored)
+        assert await hub.put_many([]) == [] and heard == [{"a", "b", "c"}]
+
+    asyncio.run(asyncio.wait_for(main(), 10))
+
+
+def test_put_many_past_the_limit_writes_nothing_after_dropping_expired_ones() -> None:
+    async def main() -> None:
+        hub = MemoryHub(Crowd(BETA, max_avatars=3), ttl_s=10)
+        await hub.put(hub.crowd.transition("a", target("happy"), 0.0, hub.ttl_s))
+        await hub.put(hub.crowd.transition("b", target("happy"), 5.0, hub.ttl_s))
+        many = [hub.crowd.transition(i, target("sad"), 6.0, hub.ttl_s) for i in ("a", "c", "d")]
+        with pytest.raises(TooManyAvatars):
+            await hub.put_many(many)
+        assert sorted(hub.crowd) == ["a", "b"] and hub.crowd.get("a").rev == 1  # type: ignore[union-attr]
+        later = [hub.crowd.transition(i, target("sad"), 10.0, hub.ttl_s) for i in ("b", "c", "d")]
+        await hub.put_many(later)  # "a" expired at 10: room for two new ones beside "b"
+        assert sorted(hub.crowd) == ["b", "c", "d"]
+
+    asyncio.run(asyncio.wait_for(main(), 10))

@@ -9,10 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import redis
 
 from asymface.hub import HubUnavailable, open_hub
 from asymface.hub.redis import RedisHub
-from asymface.stream.crowd import View, evaluate
+from asymface.stream.crowd import TooManyAvatars, View, evaluate
+from asymface.stream.records import decode_record
 
 from ..e2e.servers import RedisServer
 from ..stream.helpers import BETA, flow, target
@@ -112,5 +114,64 @@ def test_a_hub_that_never_reaches_redis_stays_starting_and_refuses_writes() -> N
             with pytest.raises(HubUnavailable) as info:
                 await hub.put(hub.crowd.transition("x", target("sad"), hub.now(), hub.ttl_s))
             assert "127.0.0.1" not in str(info.value)
+
+    run(main)
+
+
+#: Commands a write script runs inside Redis (commandstats counts them too), and the client's health checks.
+_INSIDE_SCRIPTS = {"cmdstat_set", "cmdstat_get", "cmdstat_time", "cmdstat_publish"}
+_AROUND = {"cmdstat_info", "cmdstat_ping"}
+
+
+def test_a_bulk_write_is_one_round_trip_and_reaches_the_other_replica_as_one_change(
+    redis_server: RedisServer,
+) -> None:
+    store = redis.Redis.from_url(redis_server.url, socket_timeout=5)
+
+    def calls() -> dict[str, int]:
+        return {k: v["calls"] for k, v in store.info("commandstats").items()}
+
+    async def main() -> None:
+        async with hub_of(redis_server) as a, hub_of(redis_server) as b:
+            assert await a.wait_ready(10) and await b.wait_ready(10)
+            now = a.now()
+            first = await a.put(a.crowd.transition("x0", target("sad"), now, a.ttl_s))  # one-record messages apply too
+            await until(lambda: "x0" in b.crowd)
+            heard: list[object] = []
+            b.crowd.watch(heard.append)
+            ids = [f"x{i}" for i in range(300)]
+            states = [a.crowd.transition(i, target("happy", "sad", transition_s=1.0), now, a.ttl_s) for i in ids]
+            before = await asyncio.to_thread(calls)
+            stored = await a.put_many(states)
+            after = await asyncio.to_thread(calls)
+            made = {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
+            assert {k: n for k, n in made.items() if k not in _INSIDE_SCRIPTS | _AROUND} == {"cmdstat_eval": 1}
+            assert made["cmdstat_publish"] == 1 and made["cmdstat_set"] == 301  # one message; records + rev key
+            assert len({s.rev for s in stored}) == 1 and stored[0].rev > first.rev
+            await until(lambda: all(i in b.crowd for i in ids) and b.crowd.get("x0").rev == stored[0].rev)  # type: ignore[union-attr]
+            assert heard == [set(ids)]  # one upsert on the replica: its sessions wake once
+            for t in (now, now + 0.5, now + 2):
+                np.testing.assert_array_equal(
+                    evaluate([View(a.crowd, ids)], t)[1], evaluate([View(b.crowd, ids)], t)[1]
+                )
+            raw = await asyncio.to_thread(store.get, a.key("x7"))
+            assert raw is not None and decode_record(raw).rev == stored[0].rev
+
+    try:
+        run(main)
+    finally:
+        store.close()
+
+
+def test_a_bulk_write_past_the_limit_sends_nothing(redis_server: RedisServer) -> None:
+    async def main() -> None:
+        hub = open_hub(BETA, redis_url=redis_server.url, prefix="l", ttl_s=60, max_avatars=2, reconnect_max_s=0.2)
+        async with hub:
+            assert await hub.wait_ready(10)  # type: ignore[attr-defined]
+            states = [hub.crowd.transition(i, target("sad"), hub.now(), hub.ttl_s) for i in ("a", "b", "c")]
+            with pytest.raises(TooManyAvatars):
+                await hub.put_many(states)
+            assert len(hub.crowd) == 0
+            assert await hub.put_many(states[:2])
 
     run(main)

@@ -45,7 +45,7 @@ def test_the_fence_is_shorter_than_the_command_timeout() -> None:
     assert 0 < WRITE_FENCE_S < COMMAND_TIMEOUT_S
 
 
-@pytest.mark.parametrize("write", ["put", "delete"])
+@pytest.mark.parametrize("write", ["put", "put_many", "delete"])
 def test_a_write_answered_unavailable_while_redis_stalled_does_not_land_when_it_resumes(
     redis_server: RedisServer, write: str
 ) -> None:
@@ -61,6 +61,9 @@ def test_a_write_answered_unavailable_while_redis_stalled_does_not_land_when_it_
             async def stalled() -> object:
                 if write == "put":
                     return await hub.put(hub.crowd.transition("x", target("sad"), hub.now(), hub.ttl_s))
+                if write == "put_many":
+                    many = [hub.crowd.transition(i, target("sad"), hub.now(), hub.ttl_s) for i in ("x", "z")]
+                    return await hub.put_many(many)
                 return await hub.delete("x")
 
             os.kill(redis_server.pid, signal.SIGSTOP)
@@ -76,6 +79,7 @@ def test_a_write_answered_unavailable_while_redis_stalled_does_not_land_when_it_
             marker = await hub.put(hub.crowd.transition("y", target("sad"), hub.now(), hub.ttl_s))
             stored = await asyncio.to_thread(store.get, hub.key("x"))
             assert stored is not None, "the stalled delete landed after its 503"
+            assert await asyncio.to_thread(store.get, hub.key("z")) is None, "the stalled bulk write landed"
             assert decode_record(stored).rev == before.rev, "the stalled put landed after its 503"
             assert marker.rev > before.rev
             state = hub.crowd.get("x")

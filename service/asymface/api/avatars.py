@@ -1,4 +1,4 @@
-"""Routes of live avatars: PUT/GET/DELETE /v1/avatars/{id}, PUT /v1/avatars/{id}/flow, GET /v1/avatars.
+"""Routes of live avatars: PUT/GET/DELETE /v1/avatars/{id}, PUT /v1/avatars/{id}/flow, GET and PUT /v1/avatars.
 
 Thin: parse, call stream (new states, faces) and the hub (writes), serialize with orjson. GET computes
 the face with stream.crowd.evaluate, the code path of the stream's frames, and its `outputs` with
@@ -11,32 +11,39 @@ import bisect
 import dataclasses
 import itertools
 import math
-from collections.abc import AsyncIterator, Callable, Mapping
+import re
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from typing import Annotated, Any
 
 import numpy as np
 import orjson
 from fastapi import APIRouter, FastAPI, Path, Query, Request
+from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from starlette.responses import Response
 
-from ..core.errors import InvalidParameter
+from ..core.errors import InvalidParameter, UnknownKeyword, shown
 from ..core.flows import Flow, parse_flow
 from ..core.lexicon import Lexicon
 from ..core.retarget import REGIONS, Profile
 from ..hub.base import Hub
 from ..settings import Settings
-from ..stream.crowd import AvatarState, UnknownAvatar, View, evaluate
+from ..stream.crowd import AvatarState, Crowd, UnknownAvatar, View, evaluate
 from ..stream.outputs import Output, OutputPlan, layer, parse_regions
-from ..stream.pose import SYMMETRIC_MIX, Resolver, ease_code, parse_target
+from ..stream.pose import SYMMETRIC_MIX, Resolver, Target, ease_code, parse_target
 from ..stream.protocol import SELF
 from . import body
 from .auth import Keys, key_from_headers
+from .errors import InvalidRequest, describe
+from .offload import Offload
 from .openapi import operation_id
 from .schemas import (
     AVATAR_ID_PATTERN,
+    AvatarBulkRequest,
+    AvatarBulkResponse,
     AvatarFace,
     AvatarFlowRequest,
+    AvatarId,
     AvatarList,
     AvatarTarget,
     ErrorBody,
@@ -95,9 +102,118 @@ def face_body(view: View, t: float, plan: OutputPlan | None = None) -> dict[str,
     }
 
 
+# --- PUT /v1/avatars: many avatars in one write ------------------------------------------------------
+
+
+class _Envelope(BaseModel):
+    """The bulk body's outer shape; its elements are validated a slice at a time (see parse_bulk)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    avatars: dict[str, Any]
+
+
+_TARGETS = TypeAdapter(dict[AvatarId, AvatarTarget])
+#: Avatars validated per pydantic call: pydantic holds the GIL through a call, so a 20,000-avatar body is
+#: validated in slices of ~1 ms each and the event loop thread gets its turn in between.
+_SLICE = 500
+_PLAIN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def bulk_location(avatar_id: str) -> str:
+    """Where an element of a bulk body is, as error messages name it: `avatars.a17`, or `avatars['a.b']` when
+    the id would not read as one name (a dot, or not an id at all: then cut, as every shown value is)."""
+    return f"avatars.{avatar_id}" if _PLAIN_ID.match(avatar_id) else f"avatars[{shown(avatar_id, 80)}]"
+
+
+def _relocated(errors: Sequence[Any]) -> list[dict[str, Any]]:
+    """pydantic's errors of a slice of elements (loc starts with the id), located within the whole body."""
+    out = []
+    for e in errors:
+        avatar_id, *rest = e["loc"]
+        if rest == ["[key]"]:  # the id itself is wrong: say so at the id
+            rest = []
+        out.append({**e, "loc": (bulk_location(str(avatar_id)), *rest)})
+    return out
+
+
+def parse_bulk(raw: bytes, resolve: Resolver, limit: int) -> list[tuple[str, Target]]:
+    """A PUT /v1/avatars body, every element validated and compiled (nothing is written before all are).
+
+    Thread-safe and pure (the resolver reads the lexicon only): the route runs it off the event loop.
+    Raises pydantic's ValidationError for the envelope, InvalidRequest naming the element and field,
+    InvalidParameter for a count over `limit`, UnknownKeyword naming the id.
+    """
+    avatars = _Envelope.model_validate_json(raw).avatars
+    if len(avatars) > limit:
+        raise InvalidParameter(
+            "avatars", f"{len(avatars)} avatars", f"holds at most {limit} avatars (ASYMFACE_MAX_BULK_AVATARS)"
+        )
+    items = list(avatars.items())
+    for i in range(0, len(items), _SLICE):
+        try:
+            _TARGETS.validate_python(dict(items[i : i + _SLICE]))
+        except ValidationError as exc:
+            raise InvalidRequest(describe(_relocated(exc.errors()))[1]) from None
+    out = []
+    for avatar_id, doc in items:
+        where = bulk_location(avatar_id)
+        if avatar_id == SELF:
+            raise InvalidParameter(where, avatar_id, "is reserved for a stream's private avatar")
+        try:
+            # The validated document as sent (pydantic checked it): parse_target reads absent and null alike,
+            # with the model's defaults, so a model_dump per element (a third of the time) is not needed.
+            out.append((avatar_id, parse_target(doc, resolve, where)))
+        except UnknownKeyword as exc:
+            exc.detail = f"{where}: {exc.detail}"
+            exc.args = (exc.detail,)
+            raise
+    return out
+
+
+def transitions(crowd: Crowd, targets: Sequence[tuple[str, Target]], now: float, ttl: float) -> list[AvatarState]:
+    """crowd.transition of each (id, target) at `now`, with every origin from ONE View.poses call.
+
+    The same states as crowd.transition one by one (a test compares the faces), whose pose_at costs a View
+    and a blend per avatar (~0.1 ms: 2 s for 20,000). Belongs beside Crowd.transition in stream/crowd.py
+    (as Crowd.transitions) once that file can take it.
+    """
+    ids = [avatar_id for avatar_id, _ in targets]
+    origins = np.ascontiguousarray(View(crowd, ids).poses(now)) if ids else np.zeros((0, 10))
+    origins.setflags(write=False)
+    out = []
+    for (avatar_id, target), origin in zip(targets, origins, strict=True):
+        regions, speaking = crowd.layering(avatar_id, target.regions, target.speaking)
+        out.append(
+            AvatarState(
+                id=avatar_id,
+                rev=0,
+                start=now,
+                transition_s=target.transition_s,
+                ease=target.ease,
+                origin=origin,
+                target=target.pose,
+                expires=now + ttl,
+                regions=regions,
+                speaking=speaking,
+            )
+        )
+    return out
+
+
+def _inline_body(model: type[BaseModel]) -> dict[str, Any]:
+    """`openapi_extra` of a body read by hand whose schema is not among openapi.install's body models: the
+    schema inline; its parts ($defs: AvatarTarget and what it holds) are components already."""
+    schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+    schema.pop("$defs", None)
+    return {"requestBody": {"required": True, "content": {"application/json": {"schema": schema}}}}
+
+
 def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles: Mapping[str, Profile]) -> APIRouter:
     api = APIRouter(generate_unique_id_function=operation_id, tags=["avatars"])
     table = profiles
+    # One thread: a bulk write is validated there, off the loop; more waiting ones get 503 busy at once.
+    bulk = Offload("bulk-avatars", 1, 4)
     resolve: Resolver = lambda word: lexicon.lookup(word).vad  # noqa: E731
 
     def json(doc: object, status: int = 200) -> Response:
@@ -207,6 +323,30 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         if not await hub.delete(avatar_id):
             raise UnknownAvatar(avatar_id)
         return Response(status_code=204)
+
+    @api.put(
+        "/v1/avatars",
+        response_model=AvatarBulkResponse,
+        responses=_responses(401, 403, 409, 503),
+        openapi_extra=_inline_body(AvatarBulkRequest),
+        description="Each avatar moves to its target as PUT /v1/avatars/{id} moves one, in ONE write: every "
+        "element is validated first (a 422 or 404 names the first bad one, and nothing is written), the whole "
+        "write is refused with 409 if its new avatars would exceed ASYMFACE_MAX_AVATARS, and streams see it as "
+        "one change. Up to ASYMFACE_MAX_BULK_AVATARS avatars and ASYMFACE_MAX_BATCH_BODY_BYTES. A 503 means the "
+        "write may or may not have landed, all of it or none: send it again (PUT is idempotent)."
+        + _AUTH_NOTE.format(scope="write"),
+    )
+    async def put_avatars(request: Request) -> Response:
+        """Set many live avatars' target emotions in one write."""
+        keys.check(key_from_headers(request.headers), "write")
+        raw = await body.read(request, settings.max_batch_body_bytes)
+        # Measured (bench of 20,000 avatars, 2 loaded cores): validating and compiling them takes ~0.5 s of
+        # pydantic and parse_target, so it runs in a thread (in slices, see _SLICE); the loop keeps the
+        # parts that touch the crowd: the origins (one View.poses) and states (~40 ms) and the upsert (~60 ms).
+        targets = await bulk.run(parse_bulk, raw, resolve, settings.max_bulk_avatars)
+        stored = await hub.put_many(transitions(hub.crowd, targets, hub.now(), hub.ttl_s))
+        written = {s.id: {"rev": s.rev, "until": s.settle if math.isfinite(s.settle) else None} for s in stored}
+        return json({"avatars": written, "count": len(written)})
 
     @api.get(
         "/v1/avatars",

@@ -347,6 +347,34 @@ class AvatarTarget(WireModel):
     speaking: bool | None = Field(None, description="lower the avatar's mouth region in its outputs; absent: keep")
 
 
+class AvatarBulkRequest(WireModel):
+    """Many live avatars' new emotions in one write: id -> the body of PUT /v1/avatars/{id}."""
+
+    # The upper bound is a setting (ASYMFACE_MAX_BULK_AVATARS, checked by the route); the schema states its default.
+    avatars: Annotated[
+        dict[AvatarId, AvatarTarget],
+        Field(
+            description="up to ASYMFACE_MAX_BULK_AVATARS (100000 unless the server sets another) avatars by id",
+            # Said in JSON Schema as well: pydantic states the id pattern as patternProperties only.
+            json_schema_extra={
+                "maxProperties": 100_000,
+                "propertyNames": {"pattern": AVATAR_ID_PATTERN},
+                "additionalProperties": False,
+            },
+        ),
+    ]
+
+
+class AvatarWrite(BaseModel):
+    rev: int = Field(description="revision of the avatar's write (one for the whole bulk write)")
+    until: float | None = Field(description="when it stops moving; null for a looping flow")
+
+
+class AvatarBulkResponse(BaseModel):
+    avatars: dict[str, AvatarWrite] = Field(description="each avatar written, by id (as PUT /v1/avatars/{id})")
+    count: int = Field(description="avatars written")
+
+
 class AvatarFlowRequest(WireModel):
     """Play a flow on a live avatar from now on, faded in from its current face over `transition_s`."""
 

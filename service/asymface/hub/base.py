@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from types import TracebackType
 from typing import Literal
 
 from ..core.errors import AsymfaceError
-from ..stream.crowd import AvatarState, Crowd
+from ..stream.crowd import AvatarState, Crowd, TooManyAvatars
 
 __all__ = ["Hub", "HubState", "HubStatus", "HubUnavailable"]
 
@@ -42,10 +43,11 @@ class HubStatus:
 
 
 class Hub(ABC):
-    """Writes go through `put` and `delete`; `crowd` is this instance's replica of every avatar.
+    """Writes go through `put`, `put_many` and `delete`; `crowd` is this instance's replica of every avatar.
 
     A state passed to `put` comes from `crowd.transition` or `crowd.playback` with rev 0; the hub gives
-    it the next revision, stores it, applies it to the local crowd and returns it.
+    it the next revision, stores it, applies it to the local crowd and returns it. `put_many` is one write
+    of many avatars (distinct ids): one revision for all, all stored or none, one crowd change.
     """
 
     kind = "hub"
@@ -70,6 +72,10 @@ class Hub(ABC):
         """Store `state` under the next revision; HubUnavailable (applied or not) or stream.TooManyAvatars."""
 
     @abstractmethod
+    async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
+        """`put` of every state at once under one revision; all or nothing, HubUnavailable or TooManyAvatars."""
+
+    @abstractmethod
     async def delete(self, avatar_id: str) -> bool:
         """Remove the avatar; False if it did not exist. HubUnavailable (removed or not) when the store fails."""
 
@@ -80,6 +86,20 @@ class Hub(ABC):
         stored = replace(state, rev=rev)
         self.crowd.upsert([stored])
         return stored
+
+    def _apply_many(self, states: Sequence[AvatarState], rev: int) -> list[AvatarState]:
+        """One upsert, so that watchers hear of the whole write once (a stream session wakes once)."""
+        stored = [replace(state, rev=rev) for state in states]
+        self.crowd.upsert(stored)
+        return stored
+
+    def _check_room_many(self, states: Sequence[AvatarState]) -> None:
+        """crowd.check_room for a whole write: TooManyAvatars if its new ids would exceed max_avatars."""
+        limit = self.crowd.max_avatars
+        if limit is not None:
+            fresh = sum(state.id not in self.crowd for state in states)
+            if fresh and len(self.crowd) + fresh > limit:
+                raise TooManyAvatars(limit)
 
     async def __aenter__(self) -> Hub:
         await self.start()

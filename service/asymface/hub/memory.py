@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections.abc import Sequence
 
 from ..stream.crowd import AvatarState, Crowd
 from .base import Hub, HubStatus
@@ -46,6 +47,14 @@ class MemoryHub(Hub):
         self.crowd.check_room(state.id)
         self._rev += 1
         return self._apply(state, self._rev)
+
+    async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
+        if not states:
+            return []
+        self.crowd.prune(states[0].start)
+        self._check_room_many(states)
+        self._rev += 1
+        return self._apply_many(states, self._rev)
 
     async def delete(self, avatar_id: str) -> bool:
         return self.crowd.remove(avatar_id)

@@ -9,6 +9,11 @@ asyncio + redis.asyncio; frames never cross Redis (each instance computes them f
   so they keep growing across a Redis restart that loses the data: a retry always lands with a newer
   revision than an original that landed before it (persisted: the counter key came back with it; lost:
   the original went with the data, and every replica drops it when it reloads).
+- A bulk write (put_many) is one script too, so one round trip: every record gets the same revision (the
+  ids are distinct, so one revision orders them as well as many would), is SET with the TTL, and the lot
+  goes out as ONE message on `{prefix}:changes`, the records one per line (orjson never writes a raw
+  newline, so a single record is a message of one line and older messages read as they did); a replica
+  applies it in one upsert, so its stream sessions wake once for the write, as the writer's do.
 - A 503 (HubUnavailable) on a write means "unknown": the script may have run before the connection
   broke. It never runs after the 503, though: each write carries a fence, a deadline on Redis' clock
   WRITE_FENCE_S after it was sent (estimated from the clock of the last reply, never later than the
@@ -30,7 +35,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Awaitable
+from collections.abc import Awaitable, Sequence
 from typing import Any, cast
 
 import orjson
@@ -61,6 +66,26 @@ redis.call('SET', KEYS[2], rev)
 local record = '{"rev":' .. rev .. ',' .. string.sub(ARGV[1], 2)
 redis.call('SET', KEYS[1], record, 'PX', ARGV[2])
 redis.call('PUBLISH', ARGV[3], record)
+return {rev, clock}
+"""
+# KEYS: revision key, then one avatar key per record. ARGV: TTL ms, channel, the records without rev (in the
+# order of the keys), fence. One revision for all; one message, the records one per line.
+_PUT_MANY = """
+local t = redis.call('TIME')
+local now = tonumber(t[1]) * 1000000 + tonumber(t[2])
+local clock = string.format('%.0f', now)
+if now > tonumber(ARGV[#ARGV]) then return {'-1', clock} end
+local last = tonumber(redis.call('GET', KEYS[1]) or '0')
+local rev = string.format('%.0f', math.max(now, last + 1))
+redis.call('SET', KEYS[1], rev)
+local head = '{"rev":' .. rev .. ','
+local records = {}
+for i = 2, #KEYS do
+  local record = head .. string.sub(ARGV[i + 1], 2)
+  redis.call('SET', KEYS[i], record, 'PX', ARGV[1])
+  records[i - 1] = record
+end
+redis.call('PUBLISH', ARGV[2], table.concat(records, '\\n'))
 return {rev, clock}
 """
 # KEYS: avatar key, revision key. ARGV: id as a JSON string, channel, fence. rev 0: no such avatar.
@@ -220,13 +245,16 @@ class RedisHub(Hub):
             batch: list[AvatarState] = []
             while message is not None:
                 if message.get("type") == "message":
-                    record = self._decode(message["data"])
-                    if isinstance(record, AvatarState):
-                        batch.append(record)
-                    elif isinstance(record, Tombstone):
-                        self.crowd.upsert(batch)
-                        batch = []
-                        self.crowd.remove(record.id, record.rev)
+                    data: bytes = message["data"]
+                    lines = data.split(b"\n") if b"\n" in data else [data]  # a bulk write's records, or one
+                    for line in lines:
+                        record = self._decode(line)
+                        if isinstance(record, AvatarState):
+                            batch.append(record)
+                        elif isinstance(record, Tombstone):
+                            self.crowd.upsert(batch)
+                            batch = []
+                            self.crowd.remove(record.id, record.rev)
                 if len(batch) >= BATCH:
                     break
                 message = await pubsub.get_message(timeout=0)
@@ -245,10 +273,12 @@ class RedisHub(Hub):
         """The deadline on Redis' clock (µs) of a write sent now."""
         return f"{time.monotonic() * 1e6 + self._clock_offset_us + WRITE_FENCE_S * 1e6:.0f}"
 
-    async def _run(self, client: aioredis.Redis, script: str, what: str, *args: EncodableT) -> int:
-        """Run a write script; its revision (0: nothing to delete). HubUnavailable when Redis fails or was late."""
+    async def _run(self, client: aioredis.Redis, script: str, what: str, *args: EncodableT, keys: int = 2) -> int:
+        """Run a write script; its revision (0: nothing to delete). HubUnavailable when Redis fails or was late.
+
+        `args` are the script's `keys` keys, then its arguments; the fence goes after them, last."""
         try:
-            rev, clock = await cast(Awaitable[list[bytes]], client.eval(script, 2, *args, self._fence()))
+            rev, clock = await cast(Awaitable[list[bytes]], client.eval(script, keys, *args, self._fence()))
         except (RedisError, OSError) as exc:
             raise HubUnavailable(f"the avatar store (Redis) failed the {what} ({type(exc).__name__})") from None
         self._observe_clock(int(clock))
@@ -268,6 +298,18 @@ class RedisHub(Hub):
         record = encode_state(state, with_rev=False)
         rev = await self._run(client, _PUT, "write", self.key(state.id), self._rev_key, record, ttl_ms, self._channel)
         return self._apply(state, rev)
+
+    async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
+        if not states:
+            return []
+        client = self._ready_client()
+        self._check_room_many(states)
+        ttl_ms = max(1, round(self.ttl_s * 1000))
+        keys = [self.key(state.id) for state in states]
+        records = [encode_state(state, with_rev=False) for state in states]
+        args: list[EncodableT] = [self._rev_key, *keys, ttl_ms, self._channel, *records]
+        rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1 + len(keys))
+        return self._apply_many(states, rev)
 
     async def delete(self, avatar_id: str) -> bool:
         client = self._ready_client()
