@@ -18,7 +18,7 @@ from ..core.retarget import load_profiles
 from ..core.samples import PUBLISHED_BETA
 from ..hub import open_hub
 from ..settings import Settings
-from . import avatars, errors, face, flows, health, hosts, lexicon, model, openapi, stream
+from . import avatars, errors, face, faces, flows, health, hosts, lexicon, model, openapi, stream
 from .auth import Keys
 from .schemas import AvatarFlowRequest, AvatarTarget, FaceRequest, FitRequest, FlowRenderRequest, FpaFace
 
@@ -62,6 +62,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.hub = hub
     routers = [
         face.router(lex, beta, settings.max_body_bytes, profiles),
+        faces.router(lex, beta, settings, profiles),
         lexicon.router(lex, settings.keyword_limit_max),
         model.router(beta, settings.max_fit_body_bytes),
         health.router(hub, streams),

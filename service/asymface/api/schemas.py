@@ -147,6 +147,25 @@ class FaceResponse(BaseModel):
     outputs: dict[str, Any] | None = Field(None, description="one entry per requested output, keyed by target")
 
 
+class FacesRequest(WireModel):
+    """Many faces in one request: each element is a FaceRequest, answered as POST /v1/face answers it."""
+
+    # The upper bound is a setting (ASYMFACE_MAX_BATCH_FACES, checked by the route), so the schema states its
+    # default without validating it here, as KeySeconds does for ASYMFACE_MAX_FLOW_SECONDS.
+    faces: Annotated[
+        list[FaceRequest],
+        Field(
+            min_length=1,
+            description="1 to ASYMFACE_MAX_BATCH_FACES (10000 unless the server sets another) faces",
+            json_schema_extra={"maxItems": 10_000},
+        ),
+    ]
+
+
+class FacesResponse(BaseModel):
+    faces: list[FaceResponse] = Field(description="one face per requested face, in order")
+
+
 class KeywordEntry(BaseModel):
     keyword: str
     vad: list[float]
