@@ -121,6 +121,10 @@ def post_face(body: dict[str, Any]) -> Call[Face]:
     return Call("POST", "/v1/face", _json(_wire.to_face), body=body)
 
 
+def post_faces(body: dict[str, Any]) -> Call[list[Face]]:
+    return Call("POST", "/v1/faces", _json(_wire.to_faces), body=body)
+
+
 def get_face(params: dict[str, str]) -> Call[Face]:
     return Call("GET", "/v1/face", _json(_wire.to_face), params=params)
 

@@ -211,6 +211,16 @@ class Client:
         )
         return self._send(_calls.post_face(body))
 
+    def faces(self, faces: Iterable[Mapping[str, Any]]) -> list[Face]:
+        """POST /v1/faces: many faces in one request, each the `Face` that `face(**element)` gives.
+
+        Each element is a mapping of `face`'s keyword arguments (`{"left": "sad", "right": "happy", "bias": 0.2}`)
+        or a wire FaceRequest (`{"left": {"keyword": "sad"}}`), sent as is. The service takes 1 to
+        ASYMFACE_MAX_BATCH_FACES (10,000 by default) faces; a bad element raises the error `face` would, its
+        detail naming the element (`faces[3].left.vad[0]: ...`).
+        """
+        return self._send(_calls.post_faces(_wire.faces_request(faces)))
+
     def face_query(
         self,
         left: EmotionLike,
@@ -526,6 +536,10 @@ class AsyncClient:
             speaking=speaking,
         )
         return await self._send(_calls.post_face(body))
+
+    async def faces(self, faces: Iterable[Mapping[str, Any]]) -> list[Face]:
+        """POST /v1/faces; see `Client.faces`."""
+        return await self._send(_calls.post_faces(_wire.faces_request(faces)))
 
     async def face_query(
         self,

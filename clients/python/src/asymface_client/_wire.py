@@ -114,6 +114,42 @@ def face_request(
     return body
 
 
+#: face()'s keyword arguments and their defaults, for the elements of faces().
+_FACE_DEFAULTS: dict[str, Any] = {
+    "right": None,
+    "left_edits": None,
+    "right_edits": None,
+    "both_edits": None,
+    "inter_face": 0.0,
+    "bias": 0.0,
+    "bias_valence_weight": None,
+    "symmetric_source": "left",
+    "beta": None,
+    "outputs": (),
+    "regions": None,
+    "speaking": False,
+}
+
+
+def faces_request(faces: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """The body of POST /v1/faces: each element face()'s keyword arguments (built by `face_request`), or a wire
+    FaceRequest as is (recognised by its `left` being an object: {"keyword": ...} or {"vad": [...]})."""
+    return {"faces": [_face_element(i, face) for i, face in enumerate(faces)]}
+
+
+def _face_element(i: int, face: Mapping[str, Any]) -> dict[str, Any]:
+    if not isinstance(face, Mapping):
+        raise TypeError(f"faces[{i}] must be a mapping of face() arguments or a wire FaceRequest, got {face!r:.80}")
+    if isinstance(face.get("left"), Mapping):
+        return dict(face)
+    unknown = sorted(face.keys() - _FACE_DEFAULTS.keys() - {"left"})
+    if unknown or "left" not in face:
+        what = f"unknown arguments {', '.join(map(str, unknown))}" if unknown else "no 'left'"
+        raise TypeError(f"faces[{i}] has {what}; it takes face()'s arguments: left, {', '.join(_FACE_DEFAULTS)}")
+    args = {**_FACE_DEFAULTS, **face}
+    return face_request(args.pop("left"), args.pop("right"), **args)
+
+
 def face_query(
     left: EmotionLike,
     right: EmotionLike | None,
@@ -273,6 +309,10 @@ def _side(doc: Any) -> Side:
 def to_face(doc: Any) -> Face:
     outputs = doc.get("outputs")
     return Face(left=_side(doc["left"]), right=_side(doc["right"]), outputs=dict(outputs) if outputs else None)
+
+
+def to_faces(doc: Any) -> list[Face]:
+    return [to_face(face) for face in doc["faces"]]
 
 
 def to_keyword(doc: Any) -> Keyword:
