@@ -497,6 +497,19 @@ export class AsymfaceClient {
   }
 
   /**
+   * POST /v1/faces: many faces in one request, each the face `face(req)` gives for that element, in order.
+   * The service takes 1 to ASYMFACE_MAX_BATCH_FACES (10,000 by default); a bad element rejects with the error
+   * `face` would give, its detail naming the element (`faces[3].left.vad[0]: ...`).
+   * @param {Iterable<FaceRequest>} reqs
+   * @param {CallOptions} [options]
+   * @returns {Promise<Face[]>}
+   */
+  async faces(reqs, { signal } = {}) {
+    const doc = await this.#json("POST", "/v1/faces", { body: { faces: Array.from(reqs, (req) => faceBody(req)) }, signal });
+    return doc.faces;
+  }
+
+  /**
    * GET /v1/face: the same face from a query string (cacheable; no edits, beta or regions).
    * @param {FaceQuery} params
    * @param {CallOptions} [options]
