@@ -2,18 +2,26 @@
 
 from __future__ import annotations
 
+import asyncio
+import threading
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import orjson
 import pytest
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
 from asymface.api import create_app
-from asymface.api.faces import INLINE_FACES
+from asymface.api import faces as faces_api
+from asymface.api.errors import describe
+from asymface.api.faces import INLINE_BYTES, VALIDATE_FACES, FacesRoute, validate
+from asymface.api.offload import Offload
+from asymface.api.schemas import FacesRequest
 from asymface.settings import Settings
 
 BINARY = {"accept": "application/octet-stream"}
@@ -61,8 +69,8 @@ def test_each_element_is_the_bytes_of_post_face(api: TestClient) -> None:
 
 
 def test_a_batch_computed_in_the_pool_is_the_same(api: TestClient) -> None:
-    faces = (MIXED * (INLINE_FACES // len(MIXED) + 2))[: INLINE_FACES + 20]
-    assert len(faces) > INLINE_FACES
+    faces = (MIXED * 30)[: 2 * VALIDATE_FACES + 7]  # validated in three pieces
+    assert len(orjson.dumps({"faces": faces})) > INLINE_BYTES
     assert_batch_is_singles(api, faces)
 
 
@@ -199,3 +207,97 @@ def test_the_route_is_documented(api: TestClient) -> None:
     assert schema["required"] == ["faces"] and schema["additionalProperties"] is False
     assert "application/octet-stream" in op["responses"]["200"]["content"]
     assert "FacesResponse" in doc["components"]["schemas"]
+
+
+EDGE_CASES = [
+    b'{"faces": [{"left": {"vad": [1, 0, 0]}, "bias": 1, "regions": {"mouth": 1}}]}',
+    b'{"faces": [{"left": {"vad": [true, 0, 0]}}]}',
+    b'{"faces": [{"left": {"vad": ["0.5", 0, 0]}}]}',
+    b'{"faces": [{"left": {"vad": [NaN, 0, 0]}}]}',
+    b'{"faces": [{"left": {"vad": [1e400, 0, 0]}}]}',
+    b'{"faces": [{"left": {"keyword": "sad"}, "speaking": 1}]}',
+    b'{"faces": [{"left": {"keyword": "sad"}, "outputs": [{"target": "facs", "letters": 1}]}]}',
+    b'{"faces": [{"left": {"keyword": "sad", "vad": null}, "right": null, "both": null, "beta": null}]}',
+    b'{"faces": [{"left": {"keyword": "sad", "vad": [0, 0, 0]}}]}',
+    b'{"faces": [{"left": {"keyword": "sad"}, "x": 1}]}',
+    b'{"faces": [{"left": {"keyword": "\\ud800"}}]}',
+    b'{"faces": [{"left": {"keyword": "sad"}, "left": {"keyword": "happy"}}]}',
+    b'{"faces": [{"left": {"vad": [-0, 0, 0]}, "inter_face": -0.0}]}',
+    b'{"faces": [{"left": {"vad": [0, 0, 0], "dv": 12345678901234567890123}}]}',
+    b'{"faces": [{"left": {"keyword": "sad"}}], "faces": []}',
+    b'{"faces": [{"left": {"keyword": "sad"}}], "x": 1}',
+    b'{"faces": {"left": {"keyword": "sad"}}}',
+    b'{"faces": []}',
+    b"{}",
+    b"[]",
+    b'{"faces": [{"left": {"keyword": "sad"}}',
+    b"\xff",
+    b'{"faces": [' + b",".join([b'{"left": {"keyword": "sad"}}'] * 5 + [b'{"left": {"vad": [2, 0, 0]}}'] * 7) + b"]}",
+]
+
+
+@pytest.mark.parametrize("raw", EDGE_CASES, ids=range(len(EDGE_CASES)))
+def test_validation_in_pieces_is_validate_json(raw: bytes) -> None:
+    # Errors compared as the service shows them (their NaN inputs and ValueError contexts compare unequal).
+    try:
+        want: Any = FacesRequest.model_validate_json(raw).faces
+    except ValidationError as exc:
+        want = describe(exc.errors()), [(e["type"], e["loc"]) for e in exc.errors()]
+    try:
+        got: Any = validate(raw, 100, chunk=2)
+    except ValidationError as exc:
+        got = describe(exc.errors()), [(e["type"], e["loc"]) for e in exc.errors()]
+    assert got == want
+
+
+def test_more_faces_than_the_setting_are_refused_before_they_are_validated() -> None:
+    faces = [{"left": {"keyword": "sad"}}] * 5 + [{"left": {"vad": [2.0, 0.0, 0.0]}}]
+    with TestClient(create_app(Settings(max_batch_faces=5))) as c:
+        r = c.post("/v1/faces", json={"faces": faces})
+        assert r.status_code == 422 and r.json()["error"] == "invalid_parameter"
+        r = c.post("/v1/faces", json={"faces": faces[1:]})
+        assert r.json()["detail"] == "faces[4].left.vad[0]: input should be less than or equal to 1, got 2.0"
+
+
+def test_the_errors_of_a_large_batch_are_those_of_one_validation(api: TestClient) -> None:
+    faces: list[Any] = [{"left": {"keyword": "sad"}}] * 600
+    faces[300] = {"left": {"vad": [0.0, 2.0, 0.0]}}
+    faces[599] = {"left": {"keyword": "sad"}, "bias": "1"}
+    r = api.post("/v1/faces", json={"faces": faces})
+    assert r.status_code == 422
+    assert r.json()["detail"] == (
+        "faces[300].left.vad[1]: input should be less than or equal to 1, got 2.0; "
+        "faces[599].bias: input should be a valid number, got '1'"
+    )
+
+
+def faces_pool(app: FastAPI) -> Offload:
+    """The app's faces pool (one per app), through the route that owns it."""
+    return next(route.pool for route in app.routes if isinstance(route, FacesRoute))
+
+
+def test_beyond_the_queue_a_large_batch_is_503_busy(monkeypatch: pytest.MonkeyPatch) -> None:
+    app = create_app(Settings())
+    pool, gate = faces_pool(app), threading.Event()
+    large = {"faces": [{"left": {"keyword": "sad"}}] * 1000}
+    assert len(orjson.dumps(large)) > INLINE_BYTES
+
+    async def hold() -> list[asyncio.Future[bool]]:
+        return [pool.submit(gate.wait, 30.0) for _ in range(pool.capacity)]
+
+    with TestClient(app) as c:
+        held = c.portal.call(hold)  # every thread and queue slot waits on the gate
+        try:
+            r = c.post("/v1/faces", json=large)
+            assert r.status_code == 503 and r.headers["retry-after"] == "1" and r.json()["error"] == "busy"
+            assert c.post("/v1/faces", json={"faces": large["faces"][:10]}).status_code == 200  # inline
+        finally:
+            gate.set()
+
+        async def released() -> bool:
+            await asyncio.gather(*held)
+            return pool.held == 0
+
+        assert c.portal.call(released)
+        assert c.post("/v1/faces", json=large).status_code == 200
+    assert faces_api.INLINE_BYTES == INLINE_BYTES

@@ -8,11 +8,12 @@ left/right, FPA1..FPA12), 96 bytes a face, with X-Asymface-Faces: n; the JSON's 
 float32, so that both forms give the same face. `outputs` come only in JSON, as in flow
 renders: a binary batch that asks for them is a 422.
 
-Off the event loop (api.offload): the body is read and validated on the loop, with its errors as /v1/face's; the
-rest of a batch of more than INLINE_FACES faces (gathering, compose, encoding) runs in the app's "faces" pool, 503
-busy beyond its queue, the JSON encoded CHUNK_FACES faces per orjson call so that no C call holds the GIL long.
-Measured on the 2-core dev box (gc frozen as in `factory`): 10,000 faces cost ~40 ms to gather, ~8 to compose and
-~30 to encode, all off the loop; their validation (one pydantic-core call, ~10 us a face) stays on it.
+Off the event loop (api.offload): the body is read on the loop; a body of more than INLINE_BYTES is validated,
+gathered, computed and encoded in the app's "faces" pool (503 busy beyond its queue), each step in pieces of a few
+ms of GIL-holding C work (`validate`: VALIDATE_FACES faces per pydantic-core call; the JSON: CHUNK_FACES faces per
+orjson call), so the loop gets the GIL back between them. Measured on the 2-core dev box (gc frozen as in
+`factory`), 10,000 faces: ~15 ms to parse the JSON (the one piece left whole), ~95 to validate, ~40 to gather, ~8 to
+compose, ~30 to encode. Validated in one call on the loop, as /v1/face is, they stalled it for 100-150 ms.
 """
 
 from __future__ import annotations
@@ -25,8 +26,10 @@ from typing import Any
 
 import numpy as np
 import orjson
+import pydantic_core
 from fastapi import APIRouter, Request
 from fastapi.routing import APIRoute
+from pydantic import TypeAdapter, ValidationError
 from starlette.responses import Response
 
 from ..core.asymmetry import SymmetricSource, compose
@@ -43,13 +46,16 @@ from .offload import Offload
 from .openapi import operation_id
 from .schemas import Emotion, ErrorBody, FaceRequest, FacesRequest, FacesResponse
 
-#: Batches of at most this many faces are computed and encoded on the loop (~1 ms on the 2-core dev box); larger
-#: ones in the pool: there 10,000 faces cost the loop their parse only (see the module docstring).
-INLINE_FACES = 100
+#: Bodies of at most this many bytes (~150 faces) are answered on the loop (~1-2 ms on the 2-core dev box); larger
+#: ones in the pool.
+INLINE_BYTES = 16 << 10
+#: Faces per pydantic-core call of `validate`: ~2.5 ms each.
+VALIDATE_FACES = 250
 #: Faces per orjson call of a JSON answer in the pool: ~1 ms of GIL-holding C work each.
 CHUNK_FACES = 1_000
 
 _JSON = orjson.OPT_SERIALIZE_NUMPY
+_FACE_LIST = TypeAdapter(list[FaceRequest])
 
 # Columns of a face's row of numbers (`_row`): the VAD of each side, their edits, the both-sides edits, I, b, c.
 _BASE, _DELTA, _WEIGHT = slice(0, 6), slice(6, 12), slice(12, 14)
@@ -160,6 +166,30 @@ def _rounded(a: np.ndarray) -> np.ndarray:
     np.divide(a, 10.0**DECIMALS, out=a)
     a += 0.0
     return a
+
+
+def validate(raw: bytes, most: int, chunk: int = VALIDATE_FACES) -> list[FaceRequest]:
+    """The body's faces as FacesRequest.model_validate_json gives them; more than `most` is a 422 before they are.
+
+    In pieces: one parse by pydantic-core's own JSON parser (the one validate_json uses), the count, then the faces
+    `chunk` at a time in Python mode, strict as the wire models are (the same rules: a test sends the edge cases).
+    Any error, of the JSON, the envelope or an element, is raised by validate_json itself over the whole body: the
+    error body is exactly the one-call answer (its first five errors, named `faces[i]...`).
+    """
+    try:
+        doc = pydantic_core.from_json(raw)
+    except ValueError:
+        doc = None
+    faces = doc.get("faces") if isinstance(doc, dict) and len(doc) == 1 else None
+    if isinstance(faces, list) and len(faces) > most:
+        raise InvalidParameter("faces", len(faces), f"may hold at most {most} faces (ASYMFACE_MAX_BATCH_FACES)")
+    if isinstance(faces, list) and faces:
+        pieces = (faces[i : i + chunk] for i in range(0, len(faces), chunk))
+        try:
+            return [face for piece in pieces for face in _FACE_LIST.validate_python(piece)]
+        except ValidationError:
+            pass
+    return FacesRequest.model_validate_json(raw).faces  # raises the error (a valid body never gets here)
 
 
 _EDITS = attrgetter("dv", "da", "dd", "weight")
@@ -284,8 +314,8 @@ def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Map
     gather = Gather(lexicon, profiles)
     most = settings.max_batch_faces
 
-    def answer(faces: Sequence[FaceRequest], binary: bool) -> Response:
-        batch = gather(faces, binary)
+    def answer(raw: bytes, binary: bool) -> Response:
+        batch = gather(validate(raw, most), binary)
         if binary:
             headers = {"X-Asymface-Faces": str(len(batch.rows))}
             return Response(batch.binary(beta), media_type=BINARY, headers=headers)
@@ -307,13 +337,11 @@ def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Map
     @api.post("/v1/faces", response_model=FacesResponse, responses=responses, openapi_extra=request_body)
     async def post_faces(request: Request) -> Response:
         """Many faces in one request, each the face POST /v1/face gives for it, computed in one vectorized pass."""
-        faces = (await body.parse(request, FacesRequest, settings.max_batch_body_bytes)).faces
-        if len(faces) > most:
-            raise InvalidParameter("faces", len(faces), f"may hold at most {most} faces (ASYMFACE_MAX_BATCH_FACES)")
+        raw = await body.read(request, settings.max_batch_body_bytes)
         binary = wants_binary(request.headers.get("accept"))
-        if len(faces) <= INLINE_FACES:
-            return answer(faces, binary)
-        return await pool.run(answer, faces, binary)
+        if len(raw) <= INLINE_BYTES:
+            return answer(raw, binary)
+        return await pool.run(answer, raw, binary)
 
     route = api.routes[-1]
     assert isinstance(route, FacesRoute)
