@@ -10,8 +10,12 @@ import pytest
 from fastapi.testclient import TestClient
 
 from asymface.api import create_app
+from asymface.api.avatars import compile_targets
+from asymface.api.schemas import AvatarTarget
 from asymface.settings import Settings
+from asymface.stream.pose import parse_target
 
+from ..stream.helpers import resolve
 from .test_stream import next_of
 
 READ, WRITE = "read-key-0001", "write-key-0001"
@@ -43,6 +47,20 @@ def clock(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> list[float]:
 def keyed() -> Iterator[TestClient]:
     with TestClient(create_app(Settings(api_keys=f"read:{READ},write:{WRITE}"))) as c:  # type: ignore[arg-type]
         yield c
+
+
+def test_compiled_targets_are_parse_targets_to_the_bit() -> None:
+    models = [AvatarTarget.model_validate(t) for t in TARGETS]
+    compiled = compile_targets([f"a{i}" for i in range(len(models))], models, resolve)
+    for doc, model, got in zip(TARGETS, models, compiled, strict=True):
+        for want in (parse_target(doc, resolve), parse_target(model.model_dump(exclude_none=True), resolve)):
+            assert got.pose.tobytes() == want.pose.tobytes() and not got.pose.flags.writeable
+            assert (got.transition_s, got.ease, got.regions, got.speaking) == (
+                want.transition_s,
+                want.ease,
+                want.regions,
+                want.speaking,
+            )
 
 
 def bulk(client: TestClient, targets: dict[str, Any], **kw: Any) -> Any:
@@ -91,9 +109,10 @@ def test_a_bulk_put_reads_back_as_single_puts_of_the_same_targets(client: TestCl
         ({"left": {"keyword": "happy"}, "ease": "bouncy"}, 422, "avatars.a3.ease"),
         ({"left": {"keyword": "happy"}, "colour": "red"}, 422, "avatars.a3.colour: unknown field"),
         ({"right": {"keyword": "happy"}}, 422, "avatars.a3.left: field required"),
-        ({"left": {"keyword": "glee-ish"}}, 404, "avatars.a3: unknown keyword 'glee-ish'"),
+        ({"left": {"keyword": "glee-ish"}}, 404, "avatars.a3.left.keyword: unknown keyword 'glee-ish'"),
+        ({"left": {"keyword": "sad"}, "right": {"keyword": "glum-ish"}}, 404, "avatars.a3.right.keyword: unknown"),
     ],
-    ids=["range", "ease", "unknown-field", "missing", "unknown-keyword"],
+    ids=["range", "ease", "unknown-field", "missing", "unknown-keyword", "unknown-right-keyword"],
 )
 def test_one_bad_element_refuses_the_whole_write_naming_it(
     client: TestClient, element: dict[str, Any], status: int, named: str

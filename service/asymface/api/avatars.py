@@ -7,6 +7,7 @@ stream.outputs.OutputPlan, the stream's too, so polling and streaming agree at t
 
 from __future__ import annotations
 
+import asyncio
 import bisect
 import dataclasses
 import itertools
@@ -22,15 +23,16 @@ from fastapi import APIRouter, FastAPI, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from starlette.responses import Response
 
+from ..core.asymmetry import edit
 from ..core.errors import InvalidParameter, UnknownKeyword, shown
 from ..core.flows import Flow, parse_flow
 from ..core.lexicon import Lexicon
 from ..core.retarget import REGIONS, Profile
-from ..hub.base import Hub
+from ..hub.base import APPLY_SLICE, Hub
 from ..settings import Settings
 from ..stream.crowd import AvatarState, Crowd, UnknownAvatar, View, evaluate
 from ..stream.outputs import Output, OutputPlan, layer, parse_regions
-from ..stream.pose import SYMMETRIC_MIX, Resolver, Target, ease_code, parse_target
+from ..stream.pose import POSE_SIZE, SYMMETRIC_MIX, Resolver, Target, ease_code, parse_target
 from ..stream.protocol import SELF
 from . import body
 from .auth import Keys, key_from_headers
@@ -46,6 +48,7 @@ from .schemas import (
     AvatarId,
     AvatarList,
     AvatarTarget,
+    Emotion,
     ErrorBody,
 )
 
@@ -142,7 +145,7 @@ def parse_bulk(raw: bytes, resolve: Resolver, limit: int) -> list[tuple[str, Tar
 
     Thread-safe and pure (the resolver reads the lexicon only): the route runs it off the event loop.
     Raises pydantic's ValidationError for the envelope, InvalidRequest naming the element and field,
-    InvalidParameter for a count over `limit`, UnknownKeyword naming the id.
+    InvalidParameter for a count over `limit` or the reserved id, UnknownKeyword naming the id and side.
     """
     avatars = _Envelope.model_validate_json(raw).avatars
     if len(avatars) > limit:
@@ -150,25 +153,67 @@ def parse_bulk(raw: bytes, resolve: Resolver, limit: int) -> list[tuple[str, Tar
             "avatars", f"{len(avatars)} avatars", f"holds at most {limit} avatars (ASYMFACE_MAX_BULK_AVATARS)"
         )
     items = list(avatars.items())
+    models: list[AvatarTarget] = []
     for i in range(0, len(items), _SLICE):
         try:
-            _TARGETS.validate_python(dict(items[i : i + _SLICE]))
+            models += _TARGETS.validate_python(dict(items[i : i + _SLICE])).values()
         except ValidationError as exc:
             raise InvalidRequest(describe(_relocated(exc.errors()))[1]) from None
-    out = []
-    for avatar_id, doc in items:
-        where = bulk_location(avatar_id)
-        if avatar_id == SELF:
-            raise InvalidParameter(where, avatar_id, "is reserved for a stream's private avatar")
-        try:
-            # The validated document as sent (pydantic checked it): parse_target reads absent and null alike,
-            # with the model's defaults, so a model_dump per element (a third of the time) is not needed.
-            out.append((avatar_id, parse_target(doc, resolve, where)))
-        except UnknownKeyword as exc:
-            exc.detail = f"{where}: {exc.detail}"
-            exc.args = (exc.detail,)
-            raise
-    return out
+    ids = [avatar_id for avatar_id, _ in items]
+    if SELF in avatars:
+        raise InvalidParameter(bulk_location(SELF), SELF, "is reserved for a stream's private avatar")
+    return list(zip(ids, compile_targets(ids, models, resolve), strict=True))
+
+
+def compile_targets(ids: Sequence[str], models: Sequence[AvatarTarget], resolve: Resolver) -> list[Target]:
+    """stream.pose.parse_target of validated AvatarTargets, the edits of all of them in ONE asymmetry.edit call.
+
+    parse_target validates and compiles one dict (~80 us, mostly its checks and a small-array edit: 1.6 s for
+    20,000); pydantic has validated these already, so only the compilation is left, vectorized. The poses are
+    those of parse_target to the bit (tests/api/test_avatars_bulk.py compares them, and GETs with single PUTs).
+    """
+    n = len(models)
+    words: dict[str, tuple[float, float, float]] = {}
+
+    def side(avatar_id: str, name: str, e: Emotion) -> tuple[float, ...]:
+        if e.keyword is None:
+            assert e.vad is not None
+            v, a, d = e.vad
+        elif (vad := words.get(e.keyword)) is not None:
+            v, a, d = vad
+        else:
+            try:
+                v, a, d = words[e.keyword] = resolve(e.keyword)
+            except UnknownKeyword as exc:
+                exc.detail = f"{bulk_location(avatar_id)}.{name}.keyword: {exc.detail}"
+                exc.args = (exc.detail,)
+                raise
+        return float(v), float(a), float(d), e.dv, e.da, e.dd, e.weight
+
+    sides = np.empty((n, 2, 7))  # per side: v, a, d, dv, da, dd, weight
+    both = np.zeros((n, 4))
+    scalars = np.empty((n, 4))  # inter_face, bias, bias_valence_weight, symmetric mix
+    for row, (avatar_id, m) in enumerate(zip(ids, models, strict=True)):
+        left = side(avatar_id, "left", m.left)
+        sides[row, 0] = left
+        sides[row, 1] = left if m.right is None else side(avatar_id, "right", m.right)
+        if m.both is not None:
+            both[row] = (m.both.dv, m.both.da, m.both.dd, m.both.weight)
+        scalars[row] = (m.inter_face, m.bias, m.bias_valence_weight, SYMMETRIC_MIX[m.symmetric_source])
+    pose = np.empty((n, POSE_SIZE))
+    pose[:, 0:6] = edit(sides[..., 0:3], sides[..., 3:6], sides[..., 6], both[:, 0:3], both[:, 3]).reshape(n, 6)
+    pose[:, 6:10] = scalars
+    pose.setflags(write=False)  # its rows are the targets' poses, read-only as parse_target's are
+    return [
+        Target(
+            pose[row],
+            m.transition_s,
+            ease_code(m.ease),
+            None if m.regions is None else tuple(getattr(m.regions, name) for name in REGIONS),
+            m.speaking,
+        )
+        for row, m in enumerate(models)
+    ]
 
 
 def transitions(crowd: Crowd, targets: Sequence[tuple[str, Target]], now: float, ttl: float) -> list[AvatarState]:
@@ -340,11 +385,20 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         """Set many live avatars' target emotions in one write."""
         keys.check(key_from_headers(request.headers), "write")
         raw = await body.read(request, settings.max_batch_body_bytes)
-        # Measured (bench of 20,000 avatars, 2 loaded cores): validating and compiling them takes ~0.5 s of
-        # pydantic and parse_target, so it runs in a thread (in slices, see _SLICE); the loop keeps the
-        # parts that touch the crowd: the origins (one View.poses) and states (~40 ms) and the upsert (~60 ms).
+        # Measured, one PUT of 20,000 avatars on 2 shared cores: the JSON decode holds the GIL ~65 ms in one C
+        # call (pydantic's, as fast as orjson's; ~3 ms per 1,000 avatars, left as it is), validation ~290 ms
+        # and compilation ~150 ms: all of it in a thread, validation in slices of _SLICE so that the loop gets
+        # the GIL between them. What touches the crowd stays on the loop, in slices of APPLY_SLICE with the
+        # loop free between them: states (~16 ms a slice; ~110 ms in one piece) and the upsert (~16 ms a
+        # slice; 410 ms in one piece with the revisions). The longest loop stall seen was ~65 ms, not 410.
         targets = await bulk.run(parse_bulk, raw, resolve, settings.max_bulk_avatars)
-        stored = await hub.put_many(transitions(hub.crowd, targets, hub.now(), hub.ttl_s))
+        now = hub.now()
+        states: list[AvatarState] = []
+        for i in range(0, len(targets), APPLY_SLICE):
+            if i:
+                await asyncio.sleep(0)
+            states += transitions(hub.crowd, targets[i : i + APPLY_SLICE], now, hub.ttl_s)
+        stored = await hub.put_many(states)
         written = {s.id: {"rev": s.rev, "until": s.settle if math.isfinite(s.settle) else None} for s in stored}
         return json({"avatars": written, "count": len(written)})
 

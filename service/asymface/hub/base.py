@@ -6,6 +6,7 @@ read `hub.crowd` synchronously; only writes await.
 
 from __future__ import annotations
 
+import asyncio
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -16,7 +17,13 @@ from typing import Literal
 from ..core.errors import AsymfaceError
 from ..stream.crowd import AvatarState, Crowd, TooManyAvatars
 
-__all__ = ["Hub", "HubState", "HubStatus", "HubUnavailable"]
+__all__ = ["APPLY_SLICE", "Hub", "HubState", "HubStatus", "HubUnavailable"]
+
+#: States per crowd.upsert when a bulk write is applied. An upsert costs ~13 us a state and giving a state its
+#: revision ~8 us (measured on 2 shared cores: 265 ms and 160 ms for 20,000, the event loop held throughout), so
+#: a big write goes in slices of ~20 ms with the loop free between them. Watchers hear of each slice: a stream
+#: session wakes once per slice holding some of its avatars (once, for up to 1,000 avatars written together).
+APPLY_SLICE = 1000
 
 HubState = Literal["ready", "starting", "degraded"]
 
@@ -47,7 +54,7 @@ class Hub(ABC):
 
     A state passed to `put` comes from `crowd.transition` or `crowd.playback` with rev 0; the hub gives
     it the next revision, stores it, applies it to the local crowd and returns it. `put_many` is one write
-    of many avatars (distinct ids): one revision for all, all stored or none, one crowd change.
+    of many avatars (distinct ids): one revision for all, all stored or none, applied in slices of APPLY_SLICE.
     """
 
     kind = "hub"
@@ -87,11 +94,22 @@ class Hub(ABC):
         self.crowd.upsert([stored])
         return stored
 
-    def _apply_many(self, states: Sequence[AvatarState], rev: int) -> list[AvatarState]:
-        """One upsert, so that watchers hear of the whole write once (a stream session wakes once)."""
-        stored = [replace(state, rev=rev) for state in states]
-        self.crowd.upsert(stored)
+    async def _apply_many(self, states: Sequence[AvatarState], rev: int) -> list[AvatarState]:
+        stored: list[AvatarState] = []
+        for i in range(0, len(states), APPLY_SLICE):
+            if i:
+                await asyncio.sleep(0)
+            part = [replace(state, rev=rev) for state in states[i : i + APPLY_SLICE]]  # ~8 us each: sliced too
+            self.crowd.upsert(part)
+            stored += part
         return stored
+
+    async def _upsert(self, states: Sequence[AvatarState]) -> None:
+        """crowd.upsert in slices of APPLY_SLICE, the loop free in between (see APPLY_SLICE)."""
+        for i in range(0, len(states), APPLY_SLICE):
+            if i:
+                await asyncio.sleep(0)
+            self.crowd.upsert(states[i : i + APPLY_SLICE])
 
     def _check_room_many(self, states: Sequence[AvatarState]) -> None:
         """crowd.check_room for a whole write: TooManyAvatars if its new ids would exceed max_avatars."""

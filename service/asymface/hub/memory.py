@@ -54,7 +54,7 @@ class MemoryHub(Hub):
         self.crowd.prune(states[0].start)
         self._check_room_many(states)
         self._rev += 1
-        return self._apply_many(states, self._rev)
+        return await self._apply_many(states, self._rev)
 
     async def delete(self, avatar_id: str) -> bool:
         return self.crowd.remove(avatar_id)

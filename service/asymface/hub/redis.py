@@ -13,7 +13,7 @@ asyncio + redis.asyncio; frames never cross Redis (each instance computes them f
   ids are distinct, so one revision orders them as well as many would), is SET with the TTL, and the lot
   goes out as ONE message on `{prefix}:changes`, the records one per line (orjson never writes a raw
   newline, so a single record is a message of one line and older messages read as they did); a replica
-  applies it in one upsert, so its stream sessions wake once for the write, as the writer's do.
+  applies it as the writer does (hub.base.APPLY_SLICE), so its stream sessions wake as the writer's do.
 - A 503 (HubUnavailable) on a write means "unknown": the script may have run before the connection
   broke. It never runs after the 503, though: each write carries a fence, a deadline on Redis' clock
   WRITE_FENCE_S after it was sent (estimated from the clock of the last reply, never later than the
@@ -252,13 +252,13 @@ class RedisHub(Hub):
                         if isinstance(record, AvatarState):
                             batch.append(record)
                         elif isinstance(record, Tombstone):
-                            self.crowd.upsert(batch)
+                            await self._upsert(batch)
                             batch = []
                             self.crowd.remove(record.id, record.rev)
                 if len(batch) >= BATCH:
                     break
                 message = await pubsub.get_message(timeout=0)
-            self.crowd.upsert(batch)
+            await self._upsert(batch)
             if loop.time() >= next_sweep:
                 self.crowd.prune(self.now())
                 next_sweep = loop.time() + SWEEP_S
@@ -309,7 +309,7 @@ class RedisHub(Hub):
         records = [encode_state(state, with_rev=False) for state in states]
         args: list[EncodableT] = [self._rev_key, *keys, ttl_ms, self._channel, *records]
         rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1 + len(keys))
-        return self._apply_many(states, rev)
+        return await self._apply_many(states, rev)
 
     async def delete(self, avatar_id: str) -> bool:
         client = self._ready_client()
