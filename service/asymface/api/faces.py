@@ -5,15 +5,17 @@ answers for that element alone (a test compares them). No computation of its own
 
 Binary (`Accept: application/octet-stream`): n faces of (2, 12) float32, little-endian, row-major (face, side
 left/right, FPA1..FPA12), 96 bytes a face, with X-Asymface-Faces: n; the JSON's FPAs (rounded to 1e-6) cast to
-float32, so that both forms give the same face. `outputs` come only in JSON, as in flow
-renders: a binary batch that asks for them is a 422.
+float32, so that both forms give the same face. `outputs` come only in JSON, as in flow renders: a binary batch
+that asks for them is a 422.
 
 Off the event loop (api.offload): the body is read on the loop; a body of more than INLINE_BYTES is validated,
 gathered, computed and encoded in the app's "faces" pool (503 busy beyond its queue), each step in pieces of a few
 ms of GIL-holding C work (`validate`: VALIDATE_FACES faces per pydantic-core call; the JSON: CHUNK_FACES faces per
 orjson call), so the loop gets the GIL back between them. Measured on the 2-core dev box (gc frozen as in
 `factory`), 10,000 faces: ~15 ms to parse the JSON (the one piece left whole), ~95 to validate, ~40 to gather, ~8 to
-compose, ~30 to encode. Validated in one call on the loop, as /v1/face is, they stalled it for 100-150 ms.
+compose, ~30 to encode. The loop's longest stall meanwhile is ~40 ms: that parse, or one full collection of the
+cyclic GC over the batch's objects (~30 ms). Validated in one call on the loop, as /v1/face is, they stalled it
+for 100-230 ms.
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ CHUNK_FACES = 1_000
 _JSON = orjson.OPT_SERIALIZE_NUMPY
 _FACE_LIST = TypeAdapter(list[FaceRequest])
 
-# Columns of a face's row of numbers (`_row`): the VAD of each side, their edits, the both-sides edits, I, b, c.
+# Columns of Batch.rows, one row of numbers per face: the VAD of each side, their edits, the both-sides edits, I, b, c.
 _BASE, _DELTA, _WEIGHT = slice(0, 6), slice(6, 12), slice(12, 14)
 _BOTH_DELTA, _BOTH_WEIGHT, _INTER, _BIAS, _C = slice(14, 17), 17, 18, 19, 20
 _ROW = 21
