@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 
 from asymface.api import create_app
 from asymface.settings import Settings
-from asymface_client import AsyncAvatar, AsyncClient, Client
+from asymface_client import AsyncAvatar, AsyncAvatars, AsyncClient, Client
 
 
 def asgi_bridge(app: FastAPI) -> tuple[httpx.MockTransport, TestClient]:
@@ -36,15 +36,21 @@ def asgi_bridge(app: FastAPI) -> tuple[httpx.MockTransport, TestClient]:
 class Blocking:
     """An AsyncClient seen through a blocking portal: `blocking.face(...)` awaits `client.face(...)`.
 
-    A handle it returns (`avatar(id)`) is seen through the portal too.
+    A handle it returns (`avatar(id)`) is seen through the portal too, and so is `avatars` (called, or
+    `avatars.put_many(...)`).
     """
 
-    def __init__(self, client: AsyncClient | AsyncAvatar, portal: BlockingPortal) -> None:
+    def __init__(self, client: AsyncClient | AsyncAvatar | AsyncAvatars, portal: BlockingPortal) -> None:
         self._client = client
         self._portal = portal
 
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self._portal.call(functools.partial(self._client, *args, **kwargs))  # type: ignore[arg-type]
+
     def __getattr__(self, name: str) -> Any:
         method = getattr(self._client, name)
+        if isinstance(method, AsyncAvatars):
+            return Blocking(method, self._portal)
         if not callable(method):
             return method  # a property, such as an avatar's id
 

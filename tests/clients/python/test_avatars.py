@@ -1,5 +1,7 @@
 """Live avatars and flow renders through both Python clients against the app in-process."""
 
+import inspect
+import json
 import uuid
 from typing import Any
 
@@ -10,7 +12,19 @@ from fastapi.testclient import TestClient
 
 from asymface.api import create_app
 from asymface.settings import Settings
-from asymface_client import AvatarFace, AvatarList, Client, Edits, FlowRender, InvalidRequest, UnknownKeyword
+from asymface_client import (
+    Avatar,
+    AvatarFace,
+    AvatarList,
+    AvatarWrite,
+    Client,
+    Edits,
+    FlowRender,
+    InvalidRequest,
+    Retry,
+    UnknownKeyword,
+)
+from asymface_client._wire import SET_DEFAULTS
 
 from .conftest import asgi_bridge
 
@@ -139,3 +153,69 @@ def test_layering_is_stored_with_the_avatar_and_outputs_come_back(api: Client) -
     loud = ada.get(outputs=["arkit"])
     assert loud.outputs is not None and loud.outputs["arkit"]["mouthSmileRight"] > 0.3
     assert ada.get().outputs is None
+
+
+def test_put_many_writes_every_avatar_as_set_writes_one(api: Client, wire: TestClient) -> None:
+    one, many = _fresh("one"), _fresh("many")
+    targets: dict[str, Any] = {
+        "a": "happy",
+        "b": (0.2, -0.4, 0.6),
+        "c": {"left": "neutral", "right": "happy", "bias": -0.3, "right_edits": Edits(weight=0.2), "transition_s": 2.0},
+        "d": {"left": "sad", "ease": "linear", "regions": {"brows": 0.5, "eyes": 1, "mouth": 1, "head": 1}},
+        "e": {"left": {"keyword": "happy", "dv": 0.1}, "transition_s": 0.25},  # the wire's AvatarTarget as is
+    }
+    written = api.avatars.put_many({f"{many}-{k}": t for k, t in targets.items()})
+    assert list(written) == [f"{many}-{k}" for k in targets] and len({w.rev for w in written.values()}) == 1
+    assert all(isinstance(w, AvatarWrite) for w in written.values())
+    singles = {
+        "a": api.avatar(f"{one}-a").set("happy"),
+        "b": api.avatar(f"{one}-b").set((0.2, -0.4, 0.6)),
+        "c": api.avatar(f"{one}-c").set("neutral", "happy", bias=-0.3, right_edits=Edits(weight=0.2), transition_s=2.0),
+        "d": api.avatar(f"{one}-d").set("sad", ease="linear", regions={"brows": 0.5, "eyes": 1, "mouth": 1, "head": 1}),
+    }
+    for key, single in singles.items():
+        w = written[f"{many}-{key}"]
+        assert w.until is not None and single.until is not None
+        rested = w.until + 1.0
+        got = api.avatar(f"{many}-{key}").get(at=rested, outputs=["arkit"])
+        want = api.avatar(f"{one}-{key}").get(at=single.until + 1.0, outputs=["arkit"])
+        assert (got.left.fpa, got.right.fpa, got.outputs) == (want.left.fpa, want.right.fpa, want.outputs), key
+    raw = wire.get(f"/v1/avatars/{many}-e", params={"at": written[f"{many}-e"].until}).json()
+    face = wire.post("/v1/face", json={"left": {"keyword": "happy", "dv": 0.1}}).json()
+    np.testing.assert_allclose(raw["left"]["fpa"], face["left"]["fpa"], atol=1e-12)
+    assert api.avatars.put_many({}) == {}
+    assert api.avatars(prefix=many).count >= 5
+
+
+def test_put_many_with_one_bad_target_raises_naming_it_and_writes_nothing(api: Client) -> None:
+    name = _fresh("bad")
+    with pytest.raises(InvalidRequest) as caught:
+        api.avatars.put_many({f"{name}-ok": "happy", f"{name}-no": {"left": (0.0, 0.0, 3.0)}})
+    assert caught.value.status == 422 and f"avatars.{name}-no.left.vad[2]" in str(caught.value)
+    assert api.avatars(prefix=name).avatars == ()
+    with pytest.raises(TypeError, match="colour"):
+        api.avatars.put_many({f"{name}-x": {"left": "happy", "colour": "red"}})
+
+
+def test_put_many_defaults_are_those_of_avatar_set() -> None:
+    parameters = inspect.signature(Avatar.set).parameters
+    assert dict(SET_DEFAULTS) == {n: p.default for n, p in parameters.items() if n not in ("self", "left")}
+
+
+def test_put_many_is_retried_after_a_503_as_a_put_is() -> None:
+    answers = [
+        httpx.Response(503, json={"error": "hub_unavailable", "detail": "down"}),
+        httpx.Response(200, json={"avatars": {"a": {"rev": 7, "until": None}}, "count": 1}),
+    ]
+    sent: list[httpx.Request] = []
+
+    def handle(request: httpx.Request) -> httpx.Response:
+        sent.append(request)
+        return answers[len(sent) - 1]
+
+    with Client(transport=httpx.MockTransport(handle), retry=Retry(count=2, backoff=0.0)) as client:
+        assert client.avatars.put_many({"a": "sad"}) == {"a": AvatarWrite(rev=7, until=None)}
+    assert [(r.method, r.url.path) for r in sent] == [("PUT", "/v1/avatars")] * 2
+    assert json.loads(sent[1].content) == {
+        "avatars": {"a": {"left": {"keyword": "sad"}, "transition_s": 0.5, "ease": "smooth"}}
+    }

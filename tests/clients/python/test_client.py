@@ -9,9 +9,11 @@ from fastapi.testclient import TestClient
 
 from asymface_client import (
     AsyncAvatar,
+    AsyncAvatars,
     AsyncClient,
     AsyncStream,
     Avatar,
+    Avatars,
     Beta,
     Client,
     Edits,
@@ -246,7 +248,6 @@ def test_both_clients_have_the_same_methods_and_signatures() -> None:
         "samples",
         "fit",
         "avatar",
-        "avatars",
         "render_flow",
         "stream",
     } <= set(sync)
@@ -264,10 +265,17 @@ def test_both_clients_have_the_same_methods_and_signatures() -> None:
 
 
 @pytest.mark.parametrize(
-    ("blocking", "awaited"), [(Avatar, AsyncAvatar), (Stream, AsyncStream)], ids=["avatar", "stream"]
+    ("blocking", "awaited"),
+    [(Avatar, AsyncAvatar), (Avatars, AsyncAvatars), (Stream, AsyncStream)],
+    ids=["avatar", "avatars", "stream"],
 )
 def test_the_handles_of_both_clients_have_the_same_methods(blocking: type, awaited: type) -> None:
     sync, async_ = _public_methods(blocking), _public_methods(awaited)
+    if blocking is Avatars:  # called for a page, as client.avatars(...) always was
+        sync["__call__"], async_["__call__"] = (
+            inspect.signature(Avatars.__call__),
+            inspect.signature(AsyncAvatars.__call__),
+        )
     assert sync.keys() == async_.keys() and sync
     for name, signature in sync.items():
         assert signature == async_[name], name

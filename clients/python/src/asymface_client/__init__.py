@@ -17,7 +17,7 @@ Live avatars and their stream (websockets, the `stream` extra; numpy optional)::
                 left, right = frame.avatars["ada"]  # (2, 12) float32 with numpy
 """
 
-from ._avatars import AsyncAvatar, Avatar
+from ._avatars import AsyncAvatar, AsyncAvatars, Avatar, Avatars
 from ._client import AsyncClient, Client
 from ._errors import (
     AsymfaceError,
@@ -35,6 +35,7 @@ from ._models import (
     AvatarFace,
     AvatarList,
     AvatarSummary,
+    AvatarWrite,
     Beta,
     Edits,
     Face,
@@ -60,12 +61,15 @@ from ._version import __version__
 __all__ = [
     "AsymfaceError",
     "AsyncAvatar",
+    "AsyncAvatars",
     "AsyncClient",
     "AsyncStream",
     "Avatar",
     "AvatarFace",
     "AvatarList",
     "AvatarSummary",
+    "AvatarWrite",
+    "Avatars",
     "Beta",
     "Client",
     "Edits",

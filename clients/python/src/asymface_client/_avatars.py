@@ -1,7 +1,8 @@
-"""`Avatar` and `AsyncAvatar`: handles on one live avatar of a client (PUT, GET and DELETE /v1/avatars/{id}).
+"""`Avatar` and `AsyncAvatar`: handles on one live avatar of a client (PUT, GET and DELETE /v1/avatars/{id});
+`Avatars` and `AsyncAvatars`: a client's `avatars`, all of them (GET and PUT /v1/avatars).
 
-A handle holds only its client and the id; nothing is sent until a method is called. The two classes
-have identical signatures (a test compares them); the bodies come from `_wire`, the calls from `_calls`.
+A handle holds only its client (and the id); nothing is sent until a method is called. The sync and async
+classes have identical signatures (a test compares them); the bodies come from `_wire`, the calls from `_calls`.
 """
 
 from __future__ import annotations
@@ -10,8 +11,8 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from . import _calls, _wire
-from ._models import AvatarFace, Ease, Edits, SymmetricSource
-from ._wire import EmotionLike
+from ._models import AvatarFace, AvatarList, AvatarWrite, Ease, Edits, SymmetricSource
+from ._wire import EmotionLike, TargetLike
 
 if TYPE_CHECKING:
     from ._client import AsyncClient, Client
@@ -195,3 +196,50 @@ class AsyncAvatar:
     async def delete(self) -> None:
         """DELETE /v1/avatars/{id}; see `Avatar.delete`."""
         await self._client._send(_calls.delete_avatar(self._id))
+
+
+class Avatars:
+    """A `Client`'s live avatars: call it for a page of them (GET /v1/avatars), `put_many` to write many at once."""
+
+    def __init__(self, client: Client) -> None:
+        self._client = client
+
+    def __repr__(self) -> str:
+        return "<Avatars>"
+
+    def __call__(self, prefix: str = "", after: str = "", limit: int | None = None) -> AvatarList:
+        """GET /v1/avatars: a page of live avatar ids starting with `prefix`, in order, after `after`.
+
+        `limit` is 1..1000 (None: the service's 100); the page's `next` goes into `after` for the next one.
+        """
+        return self._client._send(_calls.list_avatars(prefix, after, limit))
+
+    def put_many(self, targets: Mapping[str, TargetLike]) -> dict[str, AvatarWrite]:
+        """PUT /v1/avatars: every avatar of `targets` (id -> target) moves as `Avatar.set` moves one, in ONE write.
+
+        A target is an emotion ("happy", or a VAD triple), a dict of `Avatar.set`'s arguments
+        ({"left": "sad", "right": "happy", "transition_s": 2.0}), or the wire's AvatarTarget as a dict. The
+        service checks every one before it writes any (a bad one raises `InvalidRequest` naming its id, and
+        nothing is written), and refuses the whole write (409) past its limit of live avatars. Retried after
+        a 503 as `Avatar.set` is: the whole write landed or none of it, and a repeat ends in the same state.
+        Returns each avatar's revision and rest time, by id.
+        """
+        return self._client._send(_calls.put_avatars(targets))
+
+
+class AsyncAvatars:
+    """An `AsyncClient`'s live avatars: the methods of `Avatars`, awaited."""
+
+    def __init__(self, client: AsyncClient) -> None:
+        self._client = client
+
+    def __repr__(self) -> str:
+        return "<AsyncAvatars>"
+
+    async def __call__(self, prefix: str = "", after: str = "", limit: int | None = None) -> AvatarList:
+        """GET /v1/avatars; see `Avatars.__call__`."""
+        return await self._client._send(_calls.list_avatars(prefix, after, limit))
+
+    async def put_many(self, targets: Mapping[str, TargetLike]) -> dict[str, AvatarWrite]:
+        """PUT /v1/avatars; see `Avatars.put_many`."""
+        return await self._client._send(_calls.put_avatars(targets))

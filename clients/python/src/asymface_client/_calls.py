@@ -15,7 +15,7 @@ import httpx
 
 from . import _wire
 from ._frames import numpy
-from ._models import AvatarFace, AvatarList, Face, FitResult, FlowRender, Health, Keyword, Model, Sample
+from ._models import AvatarFace, AvatarList, AvatarWrite, Face, FitResult, FlowRender, Health, Keyword, Model, Sample
 
 T = TypeVar("T")
 
@@ -107,6 +107,13 @@ def delete_avatar(avatar_id: str) -> Call[None]:
 def list_avatars(prefix: str, after: str, limit: int | None) -> Call[AvatarList]:
     params = _wire.avatar_list_query(prefix, after, limit)
     return Call("GET", "/v1/avatars", _json(_wire.to_avatar_list), params=params or None)
+
+
+def put_avatars(targets: Mapping[str, _wire.TargetLike]) -> Call[dict[str, AvatarWrite]]:
+    # Idempotent as put_avatar is (and retried alike): a 503 means the whole write landed or none of it, and
+    # a repeat ends where one write would.
+    body = {"avatars": {str(avatar_id): _wire.bulk_target(t) for avatar_id, t in targets.items()}}
+    return Call("PUT", "/v1/avatars", _json(_wire.to_avatar_writes), body=body)
 
 
 def render_flow(body: dict[str, Any]) -> Call[FlowRender]:

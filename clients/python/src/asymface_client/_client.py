@@ -15,11 +15,10 @@ import anyio
 import httpx
 
 from . import _calls, _wire
-from ._avatars import AsyncAvatar, Avatar
+from ._avatars import AsyncAvatar, AsyncAvatars, Avatar, Avatars
 from ._errors import AsymfaceError, TimedOut, TransportError, UnexpectedResponse, from_response
 from ._frames import numpy
 from ._models import (
-    AvatarList,
     Beta,
     Edits,
     Encoding,
@@ -336,12 +335,11 @@ class Client:
         """A handle on the live avatar `avatar_id` ([A-Za-z0-9_.-]{1,64}); sends nothing by itself."""
         return Avatar(self, avatar_id)
 
-    def avatars(self, prefix: str = "", after: str = "", limit: int | None = None) -> AvatarList:
-        """GET /v1/avatars: a page of live avatar ids starting with `prefix`, in order, after `after`.
-
-        `limit` is 1..1000 (None: the service's 100); the page's `next` goes into `after` for the next one.
-        """
-        return self._send(_calls.list_avatars(prefix, after, limit))
+    @property
+    def avatars(self) -> Avatars:
+        """Every live avatar: `avatars(prefix, after, limit)` is a page of them (GET /v1/avatars), and
+        `avatars.put_many({id: target, ...})` writes many in one PUT /v1/avatars; see `Avatars`."""
+        return Avatars(self)
 
     @overload
     def render_flow(
@@ -652,12 +650,10 @@ class AsyncClient:
         """A handle on the live avatar `avatar_id` ([A-Za-z0-9_.-]{1,64}); sends nothing by itself."""
         return AsyncAvatar(self, avatar_id)
 
-    async def avatars(self, prefix: str = "", after: str = "", limit: int | None = None) -> AvatarList:
-        """GET /v1/avatars: a page of live avatar ids starting with `prefix`, in order, after `after`.
-
-        `limit` is 1..1000 (None: the service's 100); the page's `next` goes into `after` for the next one.
-        """
-        return await self._send(_calls.list_avatars(prefix, after, limit))
+    @property
+    def avatars(self) -> AsyncAvatars:
+        """Every live avatar: `await avatars(...)` for a page, `await avatars.put_many(...)`; see `Client.avatars`."""
+        return AsyncAvatars(self)
 
     @overload
     async def render_flow(

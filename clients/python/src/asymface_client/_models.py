@@ -182,6 +182,17 @@ class AvatarList:
 
 
 @dataclass(frozen=True, slots=True)
+class AvatarWrite:
+    """One avatar of a bulk write (`avatars.put_many`): its revision and when it rests, as `AvatarFace` has them.
+
+    `until` is None for a looping flow; every avatar of one bulk write has the same `rev`.
+    """
+
+    rev: int
+    until: float | None
+
+
+@dataclass(frozen=True, slots=True)
 class RenderedSide:
     """One side of a rendered flow over T frames: (T, 3) VADs and (T, 12) FPAs."""
 

@@ -14,6 +14,7 @@ from ._models import (
     AvatarFace,
     AvatarList,
     AvatarSummary,
+    AvatarWrite,
     Beta,
     Ease,
     Edits,
@@ -37,6 +38,9 @@ from ._models import (
 
 #: What a side can be: a keyword, or a VAD triple (a list, a tuple, a numpy array...).
 EmotionLike = str | Iterable[float]
+#: One avatar of `avatars.put_many`: an emotion (both sides), `Avatar.set`'s keyword arguments as a dict
+#: ({"left": "happy", "transition_s": 1.0}), or the wire's AvatarTarget ({"left": {"keyword": "happy"}}).
+TargetLike = EmotionLike | Mapping[str, Any]
 
 
 # -- encoding -------------------------------------------------------------------------------------
@@ -228,6 +232,36 @@ def avatar_target(
     return body
 
 
+#: The defaults of `Avatar.set`'s keyword arguments (a test keeps them equal), for `bulk_target`.
+SET_DEFAULTS: Mapping[str, Any] = {
+    "right": None,
+    "left_edits": None,
+    "right_edits": None,
+    "both_edits": None,
+    "inter_face": 0.0,
+    "bias": 0.0,
+    "bias_valence_weight": None,
+    "symmetric_source": "left",
+    "transition_s": 0.5,
+    "ease": "smooth",
+    "regions": None,
+    "speaking": None,
+}
+
+
+def bulk_target(value: TargetLike) -> dict[str, Any]:
+    """One element of PUT /v1/avatars: the body `Avatar.set` would send for `value` (see TargetLike).
+
+    A mapping whose `left` is a mapping is a wire AvatarTarget already and goes as it is; any other mapping
+    holds `Avatar.set`'s arguments (a TypeError names one it does not have).
+    """
+    if not isinstance(value, Mapping):
+        return avatar_target(value, **SET_DEFAULTS)
+    if isinstance(value.get("left"), Mapping):
+        return dict(value)
+    return avatar_target(**{**SET_DEFAULTS, **value})
+
+
 def avatar_flow(
     flow: Mapping[str, Any],
     *,
@@ -389,6 +423,13 @@ def to_avatar_list(doc: Any) -> AvatarList:
     )
     after = doc["next"]
     return AvatarList(avatars=avatars, next=None if after is None else str(after), count=int(doc["count"]))
+
+
+def to_avatar_writes(doc: Any) -> dict[str, AvatarWrite]:
+    return {
+        str(avatar_id): AvatarWrite(rev=int(w["rev"]), until=None if w["until"] is None else float(w["until"]))
+        for avatar_id, w in doc["avatars"].items()
+    }
 
 
 def _rendered(doc: Any) -> RenderedSide:
