@@ -183,6 +183,14 @@ export const DEFAULT_BASE_URL = "http://127.0.0.1:8000";
  *   or a lost answer resolves (the avatar is gone, perhaps by that attempt)
  */
 /**
+ * A client's live avatars: called, a page of them in id order starting with `prefix`, after `after` (GET
+ * /v1/avatars, limit 1..1000, 100 by default); `putMany` moves every avatar of `targets` (id -> target) as
+ * `avatar(id).set` moves one, in ONE write (PUT /v1/avatars): all are checked before any is written (a bad one
+ * rejects naming its id), past the service's avatar limit none is (409), and streams see one change. Resolves
+ * to each avatar's `rev` (one for the write) and `until`, by id, with their `count`.
+ * @typedef {((options?: {prefix?: string, after?: string, limit?: number, signal?: AbortSignal}) => Promise<AvatarList>) & {putMany: (targets: Record<string, AvatarTarget>, options?: CallOptions) => Promise<{avatars: Record<string, {rev: number, until: number | null}>, count: number}>}} AvatarsHandle
+ */
+/**
  * A baked flow as float32 frames (POST /v1/flows/render with Accept: application/octet-stream).
  * @typedef {object} FlowFrames
  * @property {number} fps
@@ -606,12 +614,24 @@ export class AsymfaceClient {
   }
 
   /**
-   * GET /v1/avatars: a page of live avatars starting with `prefix`, in id order, after `after`.
-   * @param {{prefix?: string, after?: string, limit?: number, signal?: AbortSignal}} [options] limit 1..1000 (100)
-   * @returns {Promise<AvatarList>}
+   * Every live avatar: `avatars({prefix, after, limit})` is a page of them (GET /v1/avatars), and
+   * `avatars.putMany({id: target, ...})` writes many in ONE PUT /v1/avatars; see AvatarsHandle.
+   * @type {AvatarsHandle}
    */
-  avatars({ prefix, after, limit, signal } = {}) {
-    return this.#json("GET", "/v1/avatars", { params: { prefix: prefix || undefined, after: after || undefined, limit }, signal });
+  get avatars() {
+    /** @param {{prefix?: string, after?: string, limit?: number, signal?: AbortSignal}} [options] */
+    const page = ({ prefix, after, limit, signal } = {}) =>
+      this.#json("GET", "/v1/avatars", { params: { prefix: prefix || undefined, after: after || undefined, limit }, signal });
+    /**
+     * @param {Record<string, AvatarTarget>} targets
+     * @param {CallOptions} [options]
+     */
+    const putMany = (targets, { signal } = {}) => {
+      // Each target as avatar(id).set sends it; idempotent as a PUT is, so retried after a 503 (all or none landed).
+      const avatars = Object.fromEntries(Object.entries(targets).map(([id, target]) => [id, faceBody(target)]));
+      return this.#json("PUT", "/v1/avatars", { body: { avatars }, signal });
+    };
+    return Object.assign(page, { putMany });
   }
 
   /**
