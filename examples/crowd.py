@@ -5,10 +5,11 @@ makes each face a (2, 12) float32 array. With a service running (`make serve`):
 
     python examples/crowd.py --url http://127.0.0.1:8000 --seconds 10 --avatars 1000
 
-It creates the avatars (`crowd-0000`...) with one PUT each, a few at a time, subscribes to all of them
-on one WebSocket (binary frames: 100 bytes an avatar) while a tenth of them change emotion every
-second, and prints each second's frames, skipped ticks (ticks the service dropped because this reader
-or the service was late) and the crowd's mean right lip corner; then deletes the avatars (--keep: not).
+It creates the avatars (`crowd-0000`...) in one write (`avatars.put_many`: one PUT /v1/avatars), subscribes
+to all of them on one WebSocket (binary frames: 100 bytes an avatar) while a tenth of them change emotion
+every second (one put_many a second), and prints each second's frames, skipped ticks (ticks the service
+dropped because this reader or the service was late) and the crowd's mean right lip corner; then deletes
+the avatars (--keep: not).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from collections.abc import Awaitable, Callable
 from asymface_client import AsyncClient, Frame
 
 EMOTIONS = ("happy", "sad", "angry", "surprised", "relaxed", "afraid", "hopeful", "bored", "neutral")
-CONCURRENCY = 16  # requests in flight while creating and deleting
+CONCURRENCY = 16  # requests in flight while deleting
 
 
 async def _each(ids: list[str], call: Callable[[str], Awaitable[object]]) -> None:
@@ -47,14 +48,17 @@ async def run(args: argparse.Namespace) -> None:
     ids = [f"{args.prefix}{i:04d}" for i in range(args.avatars)]
     async with AsyncClient(args.url, api_key=args.api_key) as client:
         started = time.monotonic()
-        await _each(ids, lambda i: client.avatar(i).set(rng.choice(EMOTIONS), transition_s=rng.uniform(0.2, 2.0)))
+        # Each target as Avatar.set takes its arguments; all of them checked before any is written.
+        await client.avatars.put_many(
+            {i: {"left": rng.choice(EMOTIONS), "transition_s": rng.uniform(0.2, 2.0)} for i in ids}
+        )
         print(f"created {len(ids)} avatars in {time.monotonic() - started:.2f} s")
 
         async def keep_moving() -> None:  # a tenth of the crowd changes emotion every second, beside the reader
             while True:
                 await asyncio.sleep(1.0)
                 movers = rng.sample(ids, max(1, len(ids) // 10))
-                await _each(movers, lambda i: client.avatar(i).set(rng.choice(EMOTIONS), transition_s=1.0))
+                await client.avatars.put_many({i: {"left": rng.choice(EMOTIONS), "transition_s": 1.0} for i in movers})
 
         frames = skipped = 0
         sizes: set[int] = set()
