@@ -19,6 +19,7 @@ from websockets.asyncio.client import ClientConnection, connect
 
 from asymface.api import create_app, stream
 from asymface.settings import Settings
+from asymface.stream.frames import decode_binary
 
 from .servers import Service, free_port
 
@@ -204,3 +205,32 @@ def test_clients_closing_while_frames_flow_are_ordinary_closes(service: Service)
 
 async def _recv_any(ws: ClientConnection) -> object:
     return await asyncio.wait_for(ws.recv(), 10)
+
+
+@pytest.mark.parametrize("encoding", ["json", "binary"])
+def test_frames_larger_than_a_fragment_arrive_whole(service: Service, encoding: str) -> None:
+    """They go out as WebSocket fragments of one message (stream.FRAGMENT_BYTES): a client sees one frame."""
+    ids = [f"big{i}" for i in range(6000)]  # JSON ~2 MB, binary 600 KB: both over a fragment
+    httpx.put(service.url + "/v1/avatars/big7", json={"left": {"keyword": "happy"}, "transition_s": 0}, timeout=5)
+
+    async def main() -> None:
+        async with connect(service.ws_url, max_size=None) as ws:
+            await ws.send(json.dumps({"type": "hello", "encoding": encoding, "fps": 10}))
+            await ws.send(json.dumps({"type": "subscribe", "avatars": ids}))
+            got: list[Any] = []
+            while len(got) < 2:
+                message = await asyncio.wait_for(ws.recv(), 10)
+                if isinstance(message, bytes):
+                    got.append(decode_binary(message))
+                elif json.loads(message)["type"] == "frame":
+                    got.append(json.loads(message))
+        want = httpx.get(service.url + "/v1/avatars/big7", timeout=5).json()
+        for frame in got:
+            if encoding == "json":
+                assert list(frame["avatars"]) == ids
+                assert frame["avatars"]["big7"]["left"] == want["left"]["fpa"]
+            else:
+                assert frame.index.tolist() == list(range(6000))
+                assert frame.fpa[7, 0].tolist() == pytest.approx(want["left"]["fpa"], abs=1e-6)
+
+    asyncio.run(main())

@@ -32,7 +32,7 @@ VALID = [
         id="hello-full",
     ),
     pytest.param({"type": "hello", "fps": None}, Hello(), id="null-is-absent"),
-    pytest.param({"type": "subscribe", "avatars": ["a", "b.c", "a"]}, Subscribe(("a", "b.c", "a")), id="subscribe"),
+    pytest.param({"type": "subscribe", "avatars": ["a", "b.c", "a"]}, Subscribe(("a", "b.c")), id="subscribe"),
     pytest.param({"type": "unsubscribe"}, Unsubscribe(None), id="unsubscribe-all"),
     pytest.param({"type": "unsubscribe", "avatars": ["self"]}, Unsubscribe(("self",)), id="unsubscribe-self"),
     pytest.param(

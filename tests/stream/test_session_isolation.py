@@ -13,7 +13,7 @@ from asymface.stream.crowd import Crowd
 from asymface.stream.frames import JSON_CHUNK, json_avatars
 from asymface.stream.pose import parse_target
 from asymface.stream.protocol import CLOSE_POLICY
-from asymface.stream.session import INLINE_JSON_BYTES, FrameJob, Limits, StreamSession
+from asymface.stream.session import INLINE_JSON_BYTES, FrameJob, Limits, StreamSession, TextParts
 
 from .helpers import crowd, flow, resolve
 
@@ -26,7 +26,8 @@ def send(session: StreamSession, now: float, **message: Any) -> None:
 
 def finished(session: StreamSession, out: list[Any]) -> list[str | bytes]:
     """advance()'s messages with every FrameJob run (here, not in a thread) and finished, as the driver does."""
-    return [session.finish(m, m.run()) if isinstance(m, FrameJob) else m for m in out]
+    done = [session.finish(m, m.run()) if isinstance(m, FrameJob) else m for m in out]
+    return [m.text() if isinstance(m, TextParts) else m for m in done]
 
 
 def test_a_session_without_a_hello_closes_1008_at_the_hello_deadline() -> None:
@@ -92,7 +93,7 @@ def test_a_large_json_frame_is_a_frame_job_whose_text_is_the_inline_frame(change
         assert finished(job_session, out) == finished(inline_session, inline_session.advance(t))
 
 
-def test_a_resting_payload_over_the_inline_size_is_joined_in_a_job_with_the_same_text() -> None:
+def test_a_resting_payload_over_the_inline_size_comes_as_text_parts_with_the_same_text() -> None:
     c, ids = crowd()[0], [f"n{i}" for i in range(20_000)]  # absent ids: neutral faces, all resting
     sessions = []
     for inline in (10, 10**6):
@@ -103,9 +104,9 @@ def test_a_resting_payload_over_the_inline_size_is_joined_in_a_job_with_the_same
     job_session, inline_session = sessions
     first = finished(job_session, job_session.advance(T0 + 0.01))
     assert first == finished(inline_session, inline_session.advance(T0 + 0.01))
-    later = job_session.advance(T0 + 0.1)  # resting: the kept payload, over INLINE_JSON_BYTES
-    (job,) = later
-    assert isinstance(job, FrameJob) and len(job.payload) > INLINE_JSON_BYTES
+    later = job_session.advance(T0 + 0.1)  # resting: the kept payload, over INLINE_JSON_BYTES, not copied
+    (parts,) = later
+    assert isinstance(parts, TextParts) and len(parts.parts[1]) > INLINE_JSON_BYTES
     assert finished(job_session, later) == finished(inline_session, inline_session.advance(T0 + 0.1))
 
 

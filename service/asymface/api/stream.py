@@ -18,12 +18,13 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Iterable, KeysView, Mapping
+from collections.abc import Awaitable, Callable, Iterable, KeysView, Mapping
 from collections.abc import Set as AbstractSet
 
 from fastapi import APIRouter, WebSocket
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from starlette.websockets import WebSocketDisconnect
+from websockets.exceptions import InvalidState
 
 from ..core.errors import AsymfaceError
 from ..core.lexicon import Lexicon
@@ -32,7 +33,7 @@ from ..hub.base import Hub
 from ..settings import Settings
 from ..stream.pose import Resolver
 from ..stream.protocol import CLOSE_INTERNAL_ERROR, CLOSE_POLICY, CLOSE_TRY_AGAIN_LATER, Command, parse_message
-from ..stream.session import FaceMemo, FrameJob, Limits, StreamSession
+from ..stream.session import FaceMemo, FrameJob, Limits, StreamSession, TextParts
 from .auth import Keys, key_from_headers
 from .offload import Offload
 from .openapi import operation_id
@@ -50,6 +51,8 @@ LOOP_SHARE_FREE_S = 0.002
 LOOP_SHARE_WAIT = 3.0
 #: Seconds between the send-timeout closing frame and the abort that frees the connection's buffers.
 ABORT_GRACE_S = 1.0
+#: Messages larger than this (bytes) go out as WebSocket fragments of this size (see _Wire.send_fragments).
+FRAGMENT_BYTES = 1 << 18
 #: A session subscribed to more avatars than this is asked about every write instead of being indexed.
 WIDE_SUBSCRIPTION = 4096
 
@@ -88,6 +91,46 @@ class _Wire:
         ok = isinstance(writable, asyncio.Event) and hasattr(owner, "transport") and hasattr(owner, "conn")
         self.protocol = owner if ok else None
         self.writable: asyncio.Event | None = writable if ok else None
+
+    async def writable_within(self, timeout: float) -> None:
+        """Wait until the transport takes more (at once if it does); _Stalled after `timeout` seconds."""
+        assert self.writable is not None
+        if self.writable.is_set():
+            return
+        try:
+            await asyncio.wait_for(self.writable.wait(), timeout)
+        except TimeoutError:
+            raise _Stalled from None
+
+    async def send_fragments(self, parts: tuple[bytes, ...], text: bool, timeout: float) -> None:
+        """One message, the concatenation of `parts`, as frames of at most FRAGMENT_BYTES, each written when
+        the transport has room, with the loop free between them: a 30 MB frame sent as one ASGI message
+        costs the loop all its copies at once (encode, serialize, join: ~100 ms here), and joining the parts
+        would be one more. What uvicorn's send checks first is checked before each fragment."""
+        proto = self.protocol
+        assert proto is not None and self.writable is not None
+        conn, transport = proto.conn, proto.transport
+        pieces: list[memoryview] = []
+        for part in parts:
+            view = memoryview(part)
+            pieces.extend(view[i : i + FRAGMENT_BYTES] for i in range(0, len(view), FRAGMENT_BYTES))
+        for n, chunk in enumerate(pieces):
+            await self.writable_within(timeout)
+            if proto.disconnected or proto.close_sent or transport.is_closing():
+                raise WebSocketDisconnect(1006, "the connection closed while a frame was being sent")
+            fin = n == len(pieces) - 1
+            try:
+                if n:
+                    conn.send_continuation(chunk, fin=fin)
+                elif text:
+                    conn.send_text(chunk, fin=fin)
+                else:
+                    conn.send_binary(chunk, fin=fin)
+            except InvalidState:
+                raise WebSocketDisconnect(1006, "the connection closed while a frame was being sent") from None
+            transport.write(b"".join(conn.data_to_send()))
+            if not fin:
+                await asyncio.sleep(0)
 
     def abandon(self, code: int, reason: str) -> None:
         """Queue a close frame (a client that reads on will see it) and abort the connection shortly after."""
@@ -295,9 +338,16 @@ async def drive(
                 parsed: Command | AsymfaceError | None = None
                 if len(data) > INLINE_MESSAGE_CHARS:
                     parsed = await jobs.run(_parse, data, session.limits.max_message_bytes)
-                session.receive(data, clock() + offset, parsed)
+                begun = clock()
+                session.receive(data, begun + offset, parsed)
                 streams.reindex(session)
+                spent = clock() - begun
                 alarm.ring()
+                if spent > LOOP_SHARE_FREE_S:
+                    # A message that took the loop long (a 100,000-id subscribe): read the next one only after
+                    # LOOP_SHARE_WAIT times as long, as frames are held (a client re-subscribing in a loop
+                    # gets at most a quarter of the loop for it).
+                    await asyncio.sleep(spent * LOOP_SHARE_WAIT)
                 if session.replies_pending and session.close is None:
                     # Read on only once the replies went out: a burst of a reading client gets every reply,
                     # and a client that reads nothing stops being read (its messages wait in the kernel).
@@ -307,32 +357,27 @@ async def drive(
             gone = True
             alarm.ring()
 
-    async def send_all(messages: list[str | bytes | FrameJob]) -> None:
+    async def send_all(messages: list[str | bytes | FrameJob | TextParts]) -> None:
         for item in messages:
             message = session.finish(item, await jobs.run(item.run)) if isinstance(item, FrameJob) else item
-            if writable is not None:
-                if not writable.is_set():
-                    try:
-                        await asyncio.wait_for(writable.wait(), send_timeout_s)
-                    except TimeoutError:
-                        raise _Stalled from None
-                try:
-                    if message.__class__ is bytes:
-                        await send({"type": "websocket.send", "bytes": message})
-                    else:
-                        await send({"type": "websocket.send", "text": message})
-                except RuntimeError as exc:  # uvicorn: the connection closed under us (a keepalive timeout)
-                    raise WebSocketDisconnect(1006, str(exc)) from None
+            size = len(message)
+            if wire.protocol is not None:
+                await wire.writable_within(send_timeout_s)
+                if isinstance(message, TextParts):
+                    await wire.send_fragments(message.parts, True, send_timeout_s)
+                elif size > FRAGMENT_BYTES:  # a big subscription's `subscribed`, a big binary frame
+                    text = isinstance(message, str)
+                    data = message.encode() if isinstance(message, str) else message
+                    await wire.send_fragments((data,), text, send_timeout_s)
+                else:
+                    await _send(send, message)
             else:
-                key = "bytes" if message.__class__ is bytes else "text"
                 try:
-                    await asyncio.wait_for(send({"type": "websocket.send", key: message}), send_timeout_s)
+                    await asyncio.wait_for(_send(send, message), send_timeout_s)
                 except TimeoutError:
                     raise _Stalled from None
-                except RuntimeError as exc:
-                    raise WebSocketDisconnect(1006, str(exc)) from None
-            if len(message) > SEND_PACE // 1000:  # over 1 ms of pace: hold the session's next frame
-                session.hold(clock() + offset + len(message) / SEND_PACE)
+            if size > SEND_PACE // 1000:  # over 1 ms of pace: hold the session's next frame
+                session.hold(clock() + offset + size / SEND_PACE)
 
     async def sending() -> None:
         # Bound once: this loop runs once per client per tick.
@@ -343,10 +388,7 @@ async def drive(
             while True:
                 if writable is not None and not writable.is_set():
                     # Build nothing for a client that does not take what it has: wait (its ticks are skipped).
-                    try:
-                        await asyncio.wait_for(writable.wait(), send_timeout_s)
-                    except TimeoutError:
-                        raise _Stalled from None
+                    await wire.writable_within(send_timeout_s)
                 for _ in range(3):  # heavy FlowBank refreshes off the loop; a third change in a row is done inline
                     bank_jobs = session.bank_jobs()
                     if not bank_jobs:
@@ -405,6 +447,17 @@ async def drive(
         receiver.cancel()
         with contextlib.suppress(asyncio.CancelledError, Exception):
             await receiver
+
+
+async def _send(send: Callable[[Message], Awaitable[None]], message: str | bytes | TextParts) -> None:
+    """One message through the ASGI send (TextParts joined into one text)."""
+    try:
+        if isinstance(message, bytes):
+            await send({"type": "websocket.send", "bytes": message})
+        else:
+            await send({"type": "websocket.send", "text": message if isinstance(message, str) else message.text()})
+    except RuntimeError as exc:  # uvicorn: the connection closed under us (a keepalive timeout)
+        raise WebSocketDisconnect(1006, str(exc)) from None
 
 
 def _parse(data: str | bytes, max_bytes: int) -> Command | AsymfaceError:

@@ -37,6 +37,7 @@ Readings made here:
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -221,8 +222,8 @@ class Crowd:
 
     def rows(self, ids: Sequence[str]) -> np.ndarray:
         """(S,) intp rows of `ids`, 0 for absent ones."""
-        index = self._index
-        return np.fromiter((index.get(i, 0) for i in ids), dtype=np.intp, count=len(ids))
+        # map over the bound get with a repeated default runs in C, about three times the speed of a generator.
+        return np.fromiter(map(self._index.get, ids, itertools.repeat(0)), dtype=np.intp, count=len(ids))
 
     def flow_of(self, row: int) -> Flow:
         """The flow of the avatar at `row`, which must have one."""

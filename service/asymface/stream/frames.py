@@ -47,6 +47,7 @@ __all__ = [
     "encode_json",
     "json_avatars",
     "json_frame",
+    "json_frame_bytes",
 ]
 
 MAGIC = b"AF"
@@ -201,10 +202,17 @@ def json_avatars(ids: Sequence[str], fpa: np.ndarray, outputs: Sequence[Mapping[
 
 def json_frame(seq: int, t: float, avatars: bytes, *, skipped: int = 0) -> str:
     """A JSON frame from its encoded `avatars` object (json_avatars), so an unchanged one can be reused."""
-    return (
-        b'{"type":"frame","seq":%d,"t":%b,"skipped":%d,"avatars":%b}'
-        % (seq & 0xFFFFFFFF, orjson.dumps(t), skipped, avatars)
-    ).decode()
+    return json_frame_bytes(seq, t, avatars, skipped=skipped).decode()
+
+
+def json_frame_bytes(seq: int, t: float, avatars: bytes, *, skipped: int = 0) -> bytes:
+    """json_frame as the UTF-8 bytes of the text message (what a driver writing frames itself sends)."""
+    return b'{"type":"frame","seq":%d,"t":%b,"skipped":%d,"avatars":%b}' % (
+        seq & 0xFFFFFFFF,
+        orjson.dumps(t),
+        skipped,
+        avatars,
+    )
 
 
 def encode_json(seq: int, t: float, ids: Sequence[str], fpa: np.ndarray, *, skipped: int = 0) -> str:

@@ -293,4 +293,4 @@ def _ids(raw: object, path: str) -> tuple[str, ...]:
             check_avatar_id(avatar_id, f"{path}[{i}]")
         except AsymfaceError as exc:
             raise InvalidMessage(exc.detail) from None
-    return tuple(raw)
+    return tuple(dict.fromkeys(raw))  # in order, each id once (a large message is parsed off the event loop)

@@ -35,12 +35,14 @@ Readings made here:
   (1008), so sockets that never speak free their connection slot (with keys or without: every client
   of the protocol starts with a hello).
 - Large JSON frames: encoding the `avatars` object costs about as much per avatar as computing the face,
-  so a frame of more than `Limits.inline_json_avatars` avatars (or a resting payload of more than
-  INLINE_JSON_BYTES) is not encoded inside advance(): advance() returns a FrameJob in its place, which
-  the driver runs in a worker thread (it holds its own copies: ids, faces, payload) and hands back to
-  finish(), which keeps the payload for the resting path and returns the frame's text. Such a session
-  spends its own ticks on its frames: the driver calls advance() again only after the job's frame is
-  sent, and the ticks passed meanwhile count in `skipped`.
+  so a frame of more than `Limits.inline_json_avatars` avatars is not encoded inside advance():
+  advance() returns a FrameJob in its place, which the driver runs in a worker thread (it holds its own
+  copies: ids, faces) and hands back to finish(), which keeps the payload for the resting path. A JSON
+  frame whose payload is over INLINE_JSON_BYTES (a finished job's, or a resting one reused) comes as
+  TextParts, the frame's text as UTF-8 pieces (header, payload, closing brace) that the driver writes
+  as fragments of one text message, so the payload is never copied into a frame. Such a session spends
+  its own ticks on its frames: the driver calls advance() again only after the frame is sent, and the
+  ticks passed meanwhile count in `skipped`.
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ from .frames import (
     encode_binary,
     json_avatars,
     json_frame,
+    json_frame_bytes,
 )
 from .outputs import OutputPlan, Regions4, layer
 from .pose import DEFAULT_TRANSITION_S, MAX_TRANSITION_S, Resolver, number_within, parse_ease, parse_mix, parse_target
@@ -91,7 +94,16 @@ from .protocol import (
     server_message,
 )
 
-__all__ = ["EARLY_S", "INLINE_JSON_BYTES", "FaceMemo", "FrameJob", "Limits", "StreamSession", "TooManySubscriptions"]
+__all__ = [
+    "EARLY_S",
+    "INLINE_JSON_BYTES",
+    "FaceMemo",
+    "FrameJob",
+    "Limits",
+    "StreamSession",
+    "TextParts",
+    "TooManySubscriptions",
+]
 
 #: Seconds before a deadline at which advance() already serves it: event-loop timers fire to the
 #: millisecond, sometimes just before the time asked, and waking again for the last microseconds wastes CPU.
@@ -143,27 +155,50 @@ class FrameJob:
     session or the crowd may change meanwhile.
     """
 
-    __slots__ = ("_build", "keep", "payload", "seq", "skipped", "t")
+    __slots__ = ("_build", "keep", "seq", "skipped", "t")
 
     def __init__(
         self,
         seq: int,
         t: float,
         skipped: int,
-        build: Callable[[], bytes] | None,
-        payload: bytes = b"",
+        build: Callable[[], bytes],
         keep: tuple[tuple[int, int, int], float, int, tuple[str, ...] | None] | None = None,
     ) -> None:
         self.seq, self.t, self.skipped = seq, t, skipped
         self._build = build
-        self.payload = payload
         #: (rest key, rest_from, count, memo key) when the payload may serve the resting path and the memo.
         self.keep = keep
 
-    def run(self) -> tuple[bytes, str]:
-        """The encoded `avatars` object and the whole frame's text (thread-safe)."""
-        payload = self._build() if self._build is not None else self.payload
-        return payload, json_frame(self.seq, self.t, payload, skipped=self.skipped)
+    def run(self) -> bytes:
+        """The encoded `avatars` object (thread-safe)."""
+        return self._build()
+
+
+class TextParts:
+    """A text message given as UTF-8 pieces to write one after the other (a large JSON frame: its header,
+    its `avatars` payload as encoded, its closing brace). len() is the message's size in bytes."""
+
+    __slots__ = ("parts", "size")
+
+    def __init__(self, *parts: bytes) -> None:
+        self.parts = parts
+        self.size = sum(len(p) for p in parts)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def text(self) -> str:
+        """The whole message as one str (for a driver that cannot write fragments)."""
+        return b"".join(self.parts).decode()
+
+
+def _text_frame(seq: int, t: float, payload: bytes, skipped: int) -> str | TextParts:
+    """A JSON frame: a str, or TextParts when its payload is too large to copy into one on the event loop."""
+    if len(payload) <= INLINE_JSON_BYTES:
+        return json_frame(seq, t, payload, skipped=skipped)
+    head = json_frame_bytes(seq, t, b"", skipped=skipped)[:-1]  # without the closing brace: ..."avatars":
+    return TextParts(head, payload, b"}")
 
 
 class FaceMemo:
@@ -371,7 +406,9 @@ class StreamSession:
                 )
             )
         elif isinstance(command, Subscribe):
-            new = [i for i in dict.fromkeys(command.avatars) if i not in self._subscribed]
+            # command.avatars holds each id once (protocol._ids); an empty subscription takes them as they are.
+            subscribed = self._subscribed
+            new = [i for i in command.avatars if i not in subscribed] if subscribed else list(command.avatars)
             wanted = len(self._shared.ids) + len(new)
             if wanted > self.limits.max_subscriptions:
                 raise TooManySubscriptions(self.limits.max_subscriptions, wanted)
@@ -504,14 +541,14 @@ class StreamSession:
         """True while replies to received messages wait for advance() (the driver sends them before reading on)."""
         return bool(self._outbox)
 
-    def advance(self, now: float) -> list[str | bytes | FrameJob]:
+    def advance(self, now: float) -> list[str | bytes | FrameJob | TextParts]:
         """The messages to send at `now`: queued replies, then at most one frame, then `ended` messages.
 
         Text messages are str, binary frames bytes. Check `close` afterwards. A call up to EARLY_S before
         a deadline serves it (timers round to the millisecond), so a driver never spins toward a deadline.
         """
         if self._outbox:
-            out: list[str | bytes | FrameJob] = list(self._outbox)
+            out: list[str | bytes | FrameJob | TextParts] = list(self._outbox)
             self._outbox.clear()
         else:
             out = []
@@ -568,19 +605,18 @@ class StreamSession:
     def _views(self) -> list[View]:
         return [self._shared, self._self] if SELF in self._own else [self._shared]
 
-    def finish(self, job: FrameJob, result: tuple[bytes, str]) -> str:
-        """The text of a FrameJob's frame, from job.run()'s result; keeps its payload for the resting path if
+    def finish(self, job: FrameJob, payload: bytes) -> str | TextParts:
+        """The frame of a FrameJob, from job.run()'s payload; keeps the payload for the resting path if
         nothing changed meanwhile (the same subscription, encoding and crowd versions)."""
-        payload, text = result
         if job.keep is not None:
             key, rest_from, count, shared = job.keep
             if key == (self.crowd.version, self._own.version, self._epoch):
                 self._keep(key, job.t, rest_from, payload, -1)
             if shared is not None and self._memo is not None:
                 self._memo.put_part(job.t, key[0], shared, False, (payload, count, rest_from))
-        return text
+        return _text_frame(job.seq, job.t, payload, job.skipped)
 
-    def _frame(self, t: float) -> str | bytes | FrameJob | None:
+    def _frame(self, t: float) -> str | bytes | FrameJob | TextParts | None:
         key = (self.crowd.version, self._own.version, self._epoch)
         resting = key == self._rest_key and t >= self._rest_from
         seq, skipped = self.frames, self._pending_skips
@@ -647,7 +683,7 @@ class StreamSession:
 
                 if len(picked) > self.limits.inline_json_avatars:
                     return FrameJob(seq, t, skipped, build)
-                return json_frame(seq, t, build(), skipped=skipped)
+                return _text_frame(seq, t, build(), skipped)
             rest_from = max((v.settled_from() for v in views), default=-math.inf)
             if binary:
                 self.frames += 1
@@ -681,9 +717,7 @@ class StreamSession:
             self._keep(key, t, rest_from, payload, -1)
         self.frames += 1
         self._pending_skips = 0
-        if len(payload) > INLINE_JSON_BYTES:
-            return FrameJob(seq, t, skipped, None, payload)
-        return json_frame(seq, t, payload, skipped=skipped)
+        return _text_frame(seq, t, payload, skipped)
 
     def _keep(self, key: tuple[int, int, int], t: float, rest_from: float, payload: bytes, count: int) -> None:
         """Keep a full frame's encoded avatars for the resting path when every avatar rests from t on (else
