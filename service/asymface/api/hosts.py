@@ -29,7 +29,14 @@ CORS_METHODS = ("GET", "PUT", "POST", "DELETE", "HEAD", "OPTIONS")
 CORS_HEADERS = ("Authorization", "X-API-Key", "Content-Type")
 #: Response headers a cross-origin script may read: the binary flow render's (api/flows.py), 503's Retry-After
 #: (the JS client backs off by it) and 401's WWW-Authenticate.
-EXPOSED_HEADERS = ("X-Asymface-Frames", "X-Asymface-Fps", "X-Asymface-Start", "Retry-After", "WWW-Authenticate")
+EXPOSED_HEADERS = (
+    "X-Asymface-Frames",
+    "X-Asymface-Fps",
+    "X-Asymface-Start",
+    "X-Asymface-Faces",
+    "Retry-After",
+    "WWW-Authenticate",
+)
 
 _SEEN_MAX = 1024
 _SEEN_LENGTH = 128
