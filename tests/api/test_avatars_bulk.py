@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,7 @@ from asymface.api.schemas import AvatarTarget
 from asymface.settings import Settings
 from asymface.stream.pose import parse_target
 
+from ..e2e.servers import RedisServer, wait_for
 from ..stream.helpers import resolve
 from .test_stream import next_of
 
@@ -207,3 +209,20 @@ def test_a_session_of_50_written_avatars_gets_one_push_for_the_bulk_write(client
         np.testing.assert_allclose(pushed.fpa[:, 0], np.tile(sad["left"]["fpa"], (50, 1)), atol=1e-6)
         after = next_of(ws, "binary")  # the next frame is the next tick: no second push for the same write
         assert after.seq == pushed.seq + 1 and after.t == round(after.t)
+
+
+@pytest.mark.e2e
+def test_a_bulk_write_on_one_instance_is_read_on_another_over_redis(tmp_path: Path) -> None:
+    with RedisServer(tmp_path) as server:
+        settings = Settings(redis_url=server.url, redis_prefix="bulk")  # type: ignore[arg-type]
+        with TestClient(create_app(settings)) as a, TestClient(create_app(settings)) as b:
+            for c in (a, b):
+                wait_for(lambda c=c: c.get("/readyz").json()["status"] == "ready", 10, "the hub to load")
+            targets = {f"r{i}": TARGETS[i % len(TARGETS)] for i in range(1500)}
+            written = bulk(a, targets).json()
+            assert written["count"] == 1500
+            wait_for(lambda: b.get("/v1/avatars").json()["count"] == 1500, 10, "the write to reach B")
+            for avatar_id in ("r0", "r5", "r1499"):
+                at = {"at": written["avatars"][avatar_id]["until"] + 1.0}
+                here, there = (c.get(f"/v1/avatars/{avatar_id}", params=at).json() for c in (a, b))
+                assert here == there and there["rev"] == written["avatars"][avatar_id]["rev"]

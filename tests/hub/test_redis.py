@@ -12,6 +12,7 @@ import pytest
 import redis
 
 from asymface.hub import HubUnavailable, open_hub
+from asymface.hub.base import APPLY_SLICE
 from asymface.hub.redis import RedisHub
 from asymface.stream.crowd import TooManyAvatars, View, evaluate
 from asymface.stream.records import decode_record
@@ -139,17 +140,18 @@ def test_a_bulk_write_is_one_round_trip_and_reaches_the_other_replica_as_one_cha
             await until(lambda: "x0" in b.crowd)
             heard: list[object] = []
             b.crowd.watch(heard.append)
-            ids = [f"x{i}" for i in range(300)]
+            ids = [f"x{i}" for i in range(2500)]  # three slices of APPLY_SLICE
             states = [a.crowd.transition(i, target("happy", "sad", transition_s=1.0), now, a.ttl_s) for i in ids]
             before = await asyncio.to_thread(calls)
             stored = await a.put_many(states)
             after = await asyncio.to_thread(calls)
             made = {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
             assert {k: n for k, n in made.items() if k not in _INSIDE_SCRIPTS | _AROUND} == {"cmdstat_eval": 1}
-            assert made["cmdstat_publish"] == 1 and made["cmdstat_set"] == 301  # one message; records + rev key
+            assert made["cmdstat_publish"] == 1 and made["cmdstat_set"] == 2501  # one message; records + rev key
             assert len({s.rev for s in stored}) == 1 and stored[0].rev > first.rev
             await until(lambda: all(i in b.crowd for i in ids) and b.crowd.get("x0").rev == stored[0].rev)  # type: ignore[union-attr]
-            assert heard == [set(ids)]  # one upsert on the replica: its sessions wake once
+            # The replica applies the one message as the writer does, a slice at a time (one notice each).
+            assert heard == [set(ids[i : i + APPLY_SLICE]) for i in range(0, 2500, APPLY_SLICE)]
             for t in (now, now + 0.5, now + 2):
                 np.testing.assert_array_equal(
                     evaluate([View(a.crowd, ids)], t)[1], evaluate([View(b.crowd, ids)], t)[1]

@@ -47,7 +47,7 @@ from redis.typing import EncodableT
 
 from ..stream.crowd import AvatarState, Crowd
 from ..stream.records import Tombstone, decode_record, encode_state
-from .base import Hub, HubState, HubStatus, HubUnavailable
+from .base import APPLY_SLICE, Hub, HubState, HubStatus, HubUnavailable
 
 __all__ = ["RedisHub"]
 
@@ -247,7 +247,13 @@ class RedisHub(Hub):
                 if message.get("type") == "message":
                     data: bytes = message["data"]
                     lines = data.split(b"\n") if b"\n" in data else [data]  # a bulk write's records, or one
-                    for line in lines:
+                    for n, line in enumerate(lines):
+                        if n and n % APPLY_SLICE == 0:
+                            # A bulk write's message: decoding costs ~23 us a record (0.45 s for 20,000),
+                            # so it is decoded and applied a slice at a time, the loop free in between.
+                            await self._upsert(batch)
+                            batch = []
+                            await asyncio.sleep(0)
                         record = self._decode(line)
                         if isinstance(record, AvatarState):
                             batch.append(record)
@@ -302,11 +308,15 @@ class RedisHub(Hub):
     async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
         if not states:
             return []
+        records: list[bytes] = []
+        for i in range(0, len(states), APPLY_SLICE):  # ~4 us a record: 90 ms for 20,000, so a slice at a time
+            if i:
+                await asyncio.sleep(0)
+            records += [encode_state(state, with_rev=False) for state in states[i : i + APPLY_SLICE]]
         client = self._ready_client()
-        self._check_room_many(states)
+        self._check_room_many(states)  # after the last yield: nothing comes in between it and the script
         ttl_ms = max(1, round(self.ttl_s * 1000))
         keys = [self.key(state.id) for state in states]
-        records = [encode_state(state, with_rev=False) for state in states]
         args: list[EncodableT] = [self._rev_key, *keys, ttl_ms, self._channel, *records]
         rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1 + len(keys))
         return await self._apply_many(states, rev)
