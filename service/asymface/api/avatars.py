@@ -118,7 +118,7 @@ class _Envelope(BaseModel):
 
 _TARGETS = TypeAdapter(dict[AvatarId, AvatarTarget])
 #: Avatars validated per pydantic call: pydantic holds the GIL through a call, so a 20,000-avatar body is
-#: validated in slices of ~1 ms each and the event loop thread gets its turn in between.
+#: validated in slices of a few ms each (~13 us an avatar) and the event loop thread gets its turn in between.
 _SLICE = 500
 _PLAIN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
@@ -390,7 +390,8 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         # and compilation ~150 ms: all of it in a thread, validation in slices of _SLICE so that the loop gets
         # the GIL between them. What touches the crowd stays on the loop, in slices of APPLY_SLICE with the
         # loop free between them: states (~16 ms a slice; ~110 ms in one piece) and the upsert (~16 ms a
-        # slice; 410 ms in one piece with the revisions). The longest loop stall seen was ~65 ms, not 410.
+        # slice; 410 ms in one piece with the revisions). The loop's longest stalls are now that decode and the
+        # full collections of the cyclic GC over the request's objects (60-90 ms under load), no longer 410 ms.
         targets = await bulk.run(parse_bulk, raw, resolve, settings.max_bulk_avatars)
         now = hub.now()
         states: list[AvatarState] = []
