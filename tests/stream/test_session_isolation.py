@@ -9,7 +9,7 @@ import numpy as np
 import orjson
 import pytest
 
-from asymface.stream.crowd import Crowd
+from asymface.stream.crowd import Crowd, View, evaluate
 from asymface.stream.frames import JSON_CHUNK, json_avatars
 from asymface.stream.pose import parse_target
 from asymface.stream.protocol import CLOSE_POLICY
@@ -186,3 +186,41 @@ def test_a_bank_job_for_ids_since_replaced_is_not_installed() -> None:
     s.install_bank(job, job.run())
     (again,) = s.bank_jobs()  # still stale: the job's bank was for the old ids
     assert again.at.size == 290
+
+
+def test_a_still_crowds_large_json_frame_is_gathered_in_the_job_and_equals_the_inline_one() -> None:
+    c, writer = crowd()
+    writer.set("n5", parse_target({"left": {"keyword": "happy"}, "transition_s": 0}, resolve), T0 - 10)
+    ids = [f"n{i}" for i in range(3000)]
+    sessions = []
+    for inline in (10, 10**6):
+        s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=inline))
+        send(s, T0, type="hello", encoding="json", fps=10)
+        send(s, T0, type="subscribe", avatars=ids)
+        sessions.append(s)
+    job_session, inline_session = sessions
+    out = job_session.advance(T0 + 0.01)
+    (job,) = [m for m in out if isinstance(m, FrameJob)]
+    assert job.read_at == c.version  # it reads the crowd's rest faces itself
+    assert finished(job_session, out) == finished(inline_session, inline_session.advance(T0 + 0.01))
+
+
+def test_a_gathering_job_outdated_by_a_write_sends_nothing_and_the_next_frame_is_built_on_the_loop() -> None:
+    c, writer = crowd()
+    ids = [f"n{i}" for i in range(3000)]
+    s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=10))
+    send(s, T0, type="hello", encoding="json", fps=10)
+    send(s, T0, type="subscribe", avatars=ids)
+    out = s.advance(T0 + 0.01)
+    (job,) = [m for m in out if isinstance(m, FrameJob)]
+    payload = job.run()
+    writer.set("n1", parse_target({"left": {"keyword": "sad"}, "transition_s": 0}, resolve), T0 + 0.02)
+    assert s.finish(job, payload) is None
+    again = s.advance(T0 + 0.03)  # at once, not at the next tick
+    (retry,) = [m for m in again if isinstance(m, FrameJob)]
+    assert retry.read_at is None  # the faces were computed here, on the loop; the job only encodes
+    (text,) = finished(s, again)
+    doc = orjson.loads(text)
+    assert doc["seq"] == 0 and doc["skipped"] == 1
+    sad = evaluate([View(c, ["n1"])], doc["t"])[1][0]
+    assert doc["avatars"]["n1"]["left"] == sad[0].tolist() and doc["avatars"]["n0"]["left"] == [0.0] * 12

@@ -359,7 +359,13 @@ async def drive(
 
     async def send_all(messages: list[str | bytes | FrameJob | TextParts]) -> None:
         for item in messages:
-            message = session.finish(item, await jobs.run(item.run)) if isinstance(item, FrameJob) else item
+            if isinstance(item, FrameJob):
+                finished = session.finish(item, await jobs.run(item.run))
+                if finished is None:
+                    continue  # the crowd changed while the job read it: the next advance builds the frame
+                message: str | bytes | TextParts = finished
+            else:
+                message = item
             size = len(message)
             if wire.protocol is not None:
                 await wire.writable_within(send_timeout_s)

@@ -737,9 +737,16 @@ def evaluate(views: Sequence[View], t: float) -> tuple[np.ndarray, np.ndarray]:
     if all_moving:
         # Every avatar moves (a crowd mid-transition): the faces are the output, no cache gathered.
         return faces(poses[0] if len(poses) == 1 else np.concatenate(poses), views[0].crowd.beta)
-    vad = np.concatenate([view.take(view.crowd.rest_vad) for view in views])
-    fpa = np.concatenate([view.take(view.crowd.rest_fpa) for view in views])
+    vad, fpa = _gathered(views, "rest_vad"), _gathered(views, "rest_fpa")
     if poses:
         where = np.concatenate(moving)
         vad[where], fpa[where] = faces(np.concatenate(poses), views[0].crowd.beta)
     return vad, fpa
+
+
+def _gathered(views: Sequence[View], name: str) -> np.ndarray:
+    """The crowd array `name` at every view's rows, concatenated: a new array (one copy, not two, for one view)."""
+    if len(views) == 1:
+        taken = views[0].take(getattr(views[0].crowd, name))
+        return taken if taken.flags.owndata else taken.copy()  # a slice of the crowd's array must not be written
+    return np.concatenate([view.take(getattr(view.crowd, name)) for view in views])

@@ -155,7 +155,7 @@ class FrameJob:
     session or the crowd may change meanwhile.
     """
 
-    __slots__ = ("_build", "keep", "seq", "skipped", "t")
+    __slots__ = ("_build", "keep", "read_at", "seq", "skipped", "t")
 
     def __init__(
         self,
@@ -164,9 +164,13 @@ class FrameJob:
         skipped: int,
         build: Callable[[], bytes],
         keep: tuple[tuple[int, int, int], float, int, tuple[str, ...] | None] | None = None,
+        read_at: int | None = None,
     ) -> None:
         self.seq, self.t, self.skipped = seq, t, skipped
         self._build = build
+        #: The crowd version at which run() reads the crowd itself (its rest faces); None: run() reads only
+        #: the job's own copies. Such a job's frame holds only if the crowd did not change meanwhile.
+        self.read_at = read_at
         #: (rest key, rest_from, count, memo key) when the payload may serve the resting path and the memo.
         self.keep = keep
 
@@ -310,6 +314,7 @@ class StreamSession:
         self._rest_payload = b""
         self._rest_count = -1  # records in _rest_payload when it is binary, else -1
         self._full: FullFrames | None = None  # the buffer of full binary frames, for the subscription's size
+        self._gather_on_loop = False  # a gathering FrameJob was outdated by a write: gather the next one here
 
     # --- the subscription ---------------------------------------------------------------------------
 
@@ -605,9 +610,19 @@ class StreamSession:
     def _views(self) -> list[View]:
         return [self._shared, self._self] if SELF in self._own else [self._shared]
 
-    def finish(self, job: FrameJob, payload: bytes) -> str | TextParts:
+    def finish(self, job: FrameJob, payload: bytes) -> str | TextParts | None:
         """The frame of a FrameJob, from job.run()'s payload; keeps the payload for the resting path if
-        nothing changed meanwhile (the same subscription, encoding and crowd versions)."""
+        nothing changed meanwhile (the same subscription, encoding and crowd versions). None when the job
+        read the crowd and the crowd changed meanwhile: its faces may mix two states, so nothing is sent
+        and the tick counts as skipped (the next advance computes the frame on the loop)."""
+        if job.read_at is not None and job.read_at != self.crowd.version:
+            self.frames -= 1  # the seq is given to the next frame: this one never went out
+            self._pending_skips += 1 + job.skipped
+            self.skipped += 1
+            self._due = self._due or self._streaming
+            self._gather_on_loop = True  # the next frame is computed on the loop: writers cannot starve it
+            return None
+        self._gather_on_loop = False
         if job.keep is not None:
             key, rest_from, count, shared = job.keep
             if key == (self.crowd.version, self._own.version, self._epoch):
@@ -647,6 +662,19 @@ class StreamSession:
                 if binary:
                     return _header(seq, t, count, skipped) + payload
                 return json_frame(seq, t, payload, skipped=skipped)
+            if not binary and self._still_job_fits(t):
+                # Every avatar of the crowd rests: the faces are a gather of the cached rest faces, done in the
+                # worker thread with the encoding, unless the crowd changes meanwhile (finish() checks).
+                self.frames = seq + 1
+                self._pending_skips = 0
+                self._rest_key = None
+                crowd, ids = self.crowd, list(self._shared.ids)
+                rest_from = self._crowd_settled_from()
+
+                def gather_and_encode() -> bytes:
+                    return json_avatars(ids, crowd.rest_fpa.take(crowd.rows(ids), axis=0))
+
+                return FrameJob(seq, t, skipped, gather_and_encode, (key, rest_from, len(ids), None), crowd.version)
             views = self._views()
             fpa = self._faces(views, t)
             n = len(fpa)
@@ -718,6 +746,23 @@ class StreamSession:
         self.frames += 1
         self._pending_skips = 0
         return _text_frame(seq, t, payload, skipped)
+
+    def _still_job_fits(self, t: float) -> bool:
+        """True when the next full JSON frame is a large gather of rest faces only: no outputs, no changes_only,
+        no "self", no flow in the crowd, and nothing in the crowd moving at t."""
+        return (
+            len(self._shared.ids) > self.limits.inline_json_avatars
+            and not self.changes_only
+            and self.outputs is None
+            and SELF not in self._own
+            and not self.crowd.flow_count
+            and not self._gather_on_loop
+            and self._crowd_settled_from() <= t
+        )
+
+    def _crowd_settled_from(self) -> float:
+        """The time from which no avatar of the shared crowd moves (row 0, the neutral sentinel, included)."""
+        return float(self.crowd.settle[: len(self.crowd) + 1].max())
 
     def _keep(self, key: tuple[int, int, int], t: float, rest_from: float, payload: bytes, count: int) -> None:
         """Keep a full frame's encoded avatars for the resting path when every avatar rests from t on (else
