@@ -176,3 +176,22 @@ def test_log_levels_are_case_insensitive(
     monkeypatch.setenv("ASYMFACE_LOG_LEVEL", level)
     assert main(["serve"]) == 0
     assert no_uvicorn[0]["log_level"] == level.lower()
+
+
+def test_version_prints_the_package_version(capsys) -> None:
+    from asymface import __version__
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0 and capsys.readouterr().out.strip() == f"asymface {__version__}"
+
+
+def test_face_takes_its_sides_as_positional_arguments(capsys) -> None:
+    assert main(["face", "--left", "sad", "--right", "happy"]) == 0
+    flags = capsys.readouterr().out
+    assert main(["face", "sad", "happy"]) == 0
+    assert capsys.readouterr().out == flags
+    assert main(["face", "--", "-0.5,0.1,0", "happy"]) == 0
+    assert main(["face", "sad", "--left", "happy"]) == 2
+    assert main(["face"]) == 2
+    assert "required" in capsys.readouterr().err

@@ -16,6 +16,7 @@ from typing import Any, Literal, get_args, get_origin
 
 import numpy as np
 
+from . import __version__
 from .core.asymmetry import DEFAULT_BIAS_VALENCE_WEIGHT, check_range, compose, parse_vad_text
 from .core.errors import AsymfaceError, InvalidInput, InvalidParameter
 from .core.lexicon import Lexicon, build_lexicon
@@ -78,6 +79,15 @@ def _side(text: str, lexicon: Lexicon, field: str) -> np.ndarray:
 
 def _face(args: argparse.Namespace) -> int:
     from .settings import Settings
+
+    if args.sides:
+        if args.left is not None or args.right is not None or len(args.sides) > 2:
+            print("asymface face: give the sides as LEFT [RIGHT] or as --left/--right, not both", file=sys.stderr)
+            return 2
+        args.left, args.right = args.sides[0], args.sides[1] if len(args.sides) > 1 else None
+    if args.left is None:
+        print("asymface face: the left side is required (asymface face LEFT [RIGHT])", file=sys.stderr)
+        return 2
 
     lexicon = build_lexicon(Settings().lexicons)  # once: a real lexicon file takes a quarter second to read
     left = _side(args.left, lexicon, "left")
@@ -143,14 +153,16 @@ def _vmc(args: argparse.Namespace) -> int:
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="asymface", description="Asymmetric facial expressions from VAD.")
+    p.add_argument("--version", action="version", version=f"asymface {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("serve", help="run the HTTP/WebSocket service (settings: ASYMFACE_* variables)")
     s.add_argument("--host")
     s.add_argument("--port", type=int)
     s.add_argument("--workers", type=int)
     s.set_defaults(run=_serve)
-    f = sub.add_parser("face", help="print one face as JSON")
-    f.add_argument("--left", required=True, help="keyword or v,a,d")
+    f = sub.add_parser("face", help="print one face as JSON: asymface face LEFT [RIGHT] (or --left/--right)")
+    f.add_argument("sides", nargs="*", metavar="SIDE", help="left, then right: a keyword or v,a,d (-- before -0.5,...)")
+    f.add_argument("--left", help="keyword or v,a,d")
     f.add_argument("--right", help="keyword or v,a,d (default: same as left)")
     f.add_argument("--bias", type=float, default=0.0)
     f.add_argument("--inter-face", type=float, default=0.0)

@@ -9,6 +9,7 @@ import orjson
 from fastapi import APIRouter
 from starlette.responses import Response
 
+from .. import __version__
 from ..hub.base import Hub
 from .openapi import operation_id
 from .schemas import Health, Readiness
@@ -21,7 +22,7 @@ def router(hub: Hub, streams: Streams) -> APIRouter:
     @api.get("/healthz")
     async def healthz() -> Health:
         """Liveness: the process is up and its event loop answers (200 even while Redis is down)."""
-        return Health(status="ok")
+        return Health(status="ok", version=__version__)
 
     responses: dict[int | str, dict[str, Any]] = {
         503: {"model": Readiness, "description": "starting: the avatar state is not loaded yet (Redis not reached)"}

@@ -240,6 +240,7 @@ class FitResponse(BaseModel):
 
 class Health(BaseModel):
     status: str
+    version: str = Field(description="the service's version")
 
 
 class ErrorBody(BaseModel):
