@@ -1,10 +1,13 @@
 """Routes POST /v1/face and GET /v1/face: wire -> arrays -> `core.asymmetry.compose` -> JSON bytes.
 
-The hot path of the service: one pydantic-core parse, one vectorized compose, one orjson dump.
+The hot path of the service: one pydantic-core parse, one vectorized compose, one orjson dump. Here too
+`AsgiRoute` and the plain query reading of the polling routes (GET /v1/face, GET /v1/avatars/{id}).
 """
 
-from collections.abc import Callable, Mapping, Sequence
+import re
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Annotated, Any, Literal
+from urllib.parse import parse_qsl
 
 import numpy as np
 import orjson
@@ -118,6 +121,30 @@ def parse_side(text: str, field: str) -> Emotion:
     return Emotion(keyword=text) if values is None else Emotion(vad=values.tolist())
 
 
+def query_request(
+    left: str,
+    right: str | None,
+    bias: float,
+    inter_face: float,
+    bias_valence_weight: float,
+    symmetric_source: Literal["left", "mean", "right"],
+    outputs: str | None,
+    speaking: bool,
+) -> FaceRequest:
+    """The FaceRequest of GET /v1/face's validated parameters: `face_query` and `serve_get_face` both call it."""
+    targets: list[str | OutputSpec] = [t.strip() for t in (outputs or "").split(",") if t.strip()]
+    return FaceRequest(
+        left=parse_side(left, "left"),
+        right=parse_side(right, "right") if right is not None else None,
+        bias=bias,
+        inter_face=inter_face,
+        bias_valence_weight=bias_valence_weight,
+        symmetric_source=symmetric_source,
+        outputs=targets,
+        speaking=speaking,
+    )
+
+
 async def face_query(
     left: Annotated[str, Query(min_length=1, max_length=200, description="keyword or 'v,a,d'")],
     right: Annotated[str | None, Query(min_length=1, max_length=200, description="defaults to left")] = None,
@@ -133,17 +160,65 @@ async def face_query(
     speaking: Annotated[bool, Query(description="lower the mouth region of the outputs")] = False,
 ) -> FaceRequest:
     """The query form of a FaceRequest (no edits or output options: use POST for those)."""
-    targets: list[str | OutputSpec] = [t.strip() for t in (outputs or "").split(",") if t.strip()]
-    return FaceRequest(
-        left=parse_side(left, "left"),
-        right=parse_side(right, "right") if right is not None else None,
-        bias=bias,
-        inter_face=inter_face,
-        bias_valence_weight=bias_valence_weight,
-        symmetric_source=symmetric_source,
-        outputs=targets,
-        speaking=speaking,
-    )
+    return query_request(left, right, bias, inter_face, bias_valence_weight, symmetric_source, outputs, speaking)
+
+
+# --- Plain query reading for the polling routes ---------------------------------------------------------
+# A polling route's ASGI callable reads only what is plainly valid (each known name once, numbers written
+# plainly and in range, strings within their lengths) and passes anything else to FastAPI's own handling of
+# the documenting endpoint, which then words the error (or, for a value it reads more leniently: "1e-1",
+# "yes", "+0.2", takes it): so the errors, their order and their wording are FastAPI's by construction.
+
+#: Numbers as a client writes them (pydantic reads these as float() does; anything else goes to FastAPI).
+_PLAIN_NUMBER = re.compile(r"-?(?:0|[1-9][0-9]{0,15})(?:\.[0-9]{1,17})?")
+_PLAIN_BOOL = {"true": True, "false": False, "1": True, "0": False}
+_SOURCES: dict[str, Literal["left", "mean", "right"]] = {"left": "left", "mean": "mean", "right": "right"}
+_FACE_QUERY = frozenset(
+    ("left", "right", "bias", "inter_face", "bias_valence_weight", "symmetric_source", "outputs", "speaking")
+)
+
+
+def plain_query(raw: bytes, names: Collection[str]) -> dict[str, str] | None:
+    """The query string's `names` as Starlette reads them (latin-1, parse_qsl, blanks kept; other names are
+    ignored, as FastAPI ignores them), or None when one of `names` is given twice (FastAPI decides then)."""
+    if not raw:
+        return {}
+    pairs = [pair for pair in parse_qsl(raw.decode("latin-1"), keep_blank_values=True) if pair[0] in names]
+    found = dict(pairs)
+    return found if len(found) == len(pairs) else None
+
+
+def plain_float(text: str | None, default: float, low: float = -np.inf, high: float = np.inf) -> float | None:
+    """`text` as a float within [low, high] (`default` when absent), or None: not plainly valid."""
+    if text is None:
+        return default
+    if _PLAIN_NUMBER.fullmatch(text) is None:
+        return None
+    value = float(text)
+    return value if low <= value <= high else None
+
+
+def plain_text(text: str | None, low: int, high: int) -> bool:
+    """Whether an optional string parameter is plainly valid: absent, or of `low` to `high` characters."""
+    return text is None or low <= len(text) <= high
+
+
+def _plain_face_query(raw: bytes) -> FaceRequest | None:
+    """GET /v1/face's query as `face_query` reads it, or None when it is not plainly valid (see above)."""
+    q = plain_query(raw, _FACE_QUERY)
+    if q is None:
+        return None
+    left, right, outputs = q.get("left"), q.get("right"), q.get("outputs")
+    if left is None or not (plain_text(left, 1, 200) and plain_text(right, 1, 200) and plain_text(outputs, 0, 200)):
+        return None
+    bias = plain_float(q.get("bias"), 0.0, *BIAS_RANGE)
+    inter_face = plain_float(q.get("inter_face"), 0.0, *INTER_FACE_RANGE)
+    weight = plain_float(q.get("bias_valence_weight"), DEFAULT_BIAS_VALENCE_WEIGHT, *BIAS_VALENCE_WEIGHT_RANGE)
+    source = _SOURCES.get(q.get("symmetric_source", "left"))
+    speaking = _PLAIN_BOOL.get(q.get("speaking", "false"))
+    if bias is None or inter_face is None or weight is None or source is None or speaking is None:
+        return None
+    return query_request(left, right, bias, inter_face, weight, source, outputs, speaking)
 
 
 def svg_options(
@@ -163,11 +238,28 @@ def _svg(req: FaceRequest, lexicon: Lexicon, beta: np.ndarray, options: dict[str
     return Response(render_svg(fpa[0], fpa[1], **options), media_type="image/svg+xml")
 
 
+#: The Content-Type of every JSON answer of the plain ASGI callables.
+JSON_HEADER = (b"content-type", b"application/json")
+
+
+async def send_json(send: Send, out: bytes) -> None:
+    """A 200 of `out` as Starlette's Response(out, media_type="application/json") sends it, in its header order
+    (the order serve_post_face has always sent is the other one, kept as it is)."""
+    headers = [(b"content-length", b"%d" % len(out)), JSON_HEADER]
+    await send({"type": "http.response.start", "status": 200, "headers": headers})
+    await send({"type": "http.response.body", "body": out})
+
+
 class AsgiRoute(APIRoute):
-    """An APIRoute documented from `endpoint` (for OpenAPI) and served by `asgi`, a plain ASGI callable."""
+    """An APIRoute documented from `endpoint` (for OpenAPI) and served by `asgi`, a plain ASGI callable.
+
+    `endpoint_app` is FastAPI's own handling of `endpoint`: where `asgi` passes a request it does not read
+    itself (an invalid one), so that FastAPI validates it and words the error.
+    """
 
     def __init__(self, path: str, endpoint: Callable[..., Any], *, asgi: ASGIApp, **kwargs: Any) -> None:
         super().__init__(path, endpoint, **kwargs)
+        self.endpoint_app: ASGIApp = self.app
         self.app = asgi
 
 
@@ -184,7 +276,7 @@ def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Ma
         req = FaceRequest.model_validate_json(await body.receive_body(scope, receive, max_body_bytes))
         vad, fpa = face_arrays(req, lexicon, beta)
         out = face_json(vad, fpa, outputs(req, fpa, profiles))
-        headers = [(b"content-type", b"application/json"), (b"content-length", b"%d" % len(out))]
+        headers = [JSON_HEADER, (b"content-length", b"%d" % len(out))]
         await send({"type": "http.response.start", "status": 200, "headers": headers})
         await send({"type": "http.response.body", "body": out})
 
@@ -202,11 +294,35 @@ def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Ma
         )
     )
 
-    @api.get("/v1/face", response_model=FaceResponse, responses=ERRORS)
+    def face_bytes(req: FaceRequest) -> bytes:
+        vad, fpa = face_arrays(req, lexicon, beta)
+        return face_json(vad, fpa, outputs(req, fpa, profiles))
+
     async def get_face(req: Annotated[FaceRequest, Depends(face_query)]) -> Response:
         """The same face as POST, from query parameters, for polling and curl."""
-        vad, fpa = face_arrays(req, lexicon, beta)
-        return Response(face_json(vad, fpa, outputs(req, fpa, profiles)), media_type="application/json")
+        # Served by FastAPI only for what serve_get_face passes on (invalid or unusually written queries).
+        return Response(face_bytes(req), media_type="application/json")
+
+    async def serve_get_face(scope: Scope, receive: Receive, send: Send) -> None:
+        # The polling path as a plain ASGI callable, as serve_post_face: FastAPI's dependency solving of eight
+        # query parameters cost more than the face. The same bytes as get_face (tests/api/test_face_fast.py).
+        req = _plain_face_query(scope["query_string"])
+        if req is None:
+            await get_route.endpoint_app(scope, receive, send)
+        else:
+            await send_json(send, face_bytes(req))
+
+    get_route = AsgiRoute(
+        "/v1/face",
+        get_face,
+        asgi=serve_get_face,
+        methods=["GET"],
+        tags=["face"],
+        response_model=FaceResponse,
+        responses=ERRORS,
+        generate_unique_id_function=operation_id,
+    )
+    api.routes.append(get_route)
 
     @api.post(
         "/v1/face.svg", response_class=Response, responses={**SVG, **ERRORS}, openapi_extra=body.json_body(FaceRequest)
