@@ -21,7 +21,9 @@ import numpy as np
 import orjson
 from fastapi import APIRouter, FastAPI, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
+from starlette.datastructures import Headers
 from starlette.responses import Response
+from starlette.types import Receive, Scope, Send
 
 from ..core.asymmetry import edit
 from ..core.errors import InvalidParameter, UnknownKeyword, shown
@@ -34,7 +36,7 @@ from ..stream.crowd import AvatarState, Crowd, UnknownAvatar, View, evaluate
 from ..stream.outputs import Output, OutputPlan, layer, parse_regions
 from ..stream.pose import POSE_SIZE, SYMMETRIC_MIX, Resolver, Target, ease_code, parse_target
 from ..stream.protocol import SELF
-from . import body
+from . import body, face
 from .auth import Keys, key_from_headers
 from .errors import InvalidRequest, describe
 from .offload import Offload
@@ -54,6 +56,8 @@ from .schemas import (
 
 _JSON = orjson.OPT_SERIALIZE_NUMPY
 AvatarIdPath = Annotated[str, Path(pattern=AVATAR_ID_PATTERN, description="[A-Za-z0-9_.-]{1,64}")]
+_AVATAR_ID = re.compile(AVATAR_ID_PATTERN)
+_AVATAR_QUERY = frozenset(("at", "outputs"))
 _AUTH_NOTE = " With ASYMFACE_API_KEYS set, it needs a {scope} key (Authorization: Bearer KEY or X-API-Key: KEY)."
 
 
@@ -327,15 +331,15 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
             ),
         )
 
-    @api.get(
-        "/v1/avatars/{avatar_id}",
-        response_model=AvatarFace,
-        responses=_responses(401, 404),
-        description="Interpolated at the server's clock, or at `at`; computed as the stream computes its "
-        "frames, so both show the same face at the same t. `?outputs=arkit,facs` adds the retargeting outputs "
-        "of /v1/face, layered with the avatar's stored `regions` and `speaking` (returned with them)."
-        + _AUTH_NOTE.format(scope="read"),
-    )
+    def avatar_bytes(avatar_id: str, headers: Mapping[str, str], at: float | None, outputs: str | None) -> bytes:
+        keys.check(key_from_headers(headers), "read")
+        wanted = query_outputs(outputs)
+        plan = OutputPlan(wanted, table) if wanted else None
+        now = hub.now()
+        if hub.crowd.get(avatar_id, now) is None:
+            raise UnknownAvatar(avatar_id)
+        return orjson.dumps(face_body(View(hub.crowd, [avatar_id]), now if at is None else at, plan), option=_JSON)
+
     async def get_avatar(
         avatar_id: AvatarIdPath,
         request: Request,
@@ -348,13 +352,37 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         ] = None,
     ) -> Response:
         """A live avatar's face now."""
-        keys.check(key_from_headers(request.headers), "read")
-        wanted = query_outputs(outputs)
-        plan = OutputPlan(wanted, table) if wanted else None
-        now = hub.now()
-        if hub.crowd.get(avatar_id, now) is None:
-            raise UnknownAvatar(avatar_id)
-        return json(face_body(View(hub.crowd, [avatar_id]), now if at is None else at, plan))
+        # Served by FastAPI only for what serve_get_avatar passes on (invalid or unusually written parameters).
+        return Response(avatar_bytes(avatar_id, request.headers, at, outputs), media_type="application/json")
+
+    async def serve_get_avatar(scope: Scope, receive: Receive, send: Send) -> None:
+        # The game engine's poll as a plain ASGI callable (face.serve_get_face's reasons): the same bytes and
+        # errors as get_avatar, which FastAPI serves for any parameter not plainly valid.
+        avatar_id: str = scope["path_params"]["avatar_id"]
+        q = face.plain_query(scope["query_string"], _AVATAR_QUERY)
+        if q is not None and _AVATAR_ID.fullmatch(avatar_id) and face.plain_text(q.get("outputs"), 0, 200):
+            text = q.get("at")
+            at = None if text is None else face.plain_float(text, 0.0)
+            if text is None or at is not None:
+                await face.send_json(send, avatar_bytes(avatar_id, Headers(scope=scope), at, q.get("outputs")))
+                return
+        await get_route.endpoint_app(scope, receive, send)
+
+    get_route = face.AsgiRoute(
+        "/v1/avatars/{avatar_id}",
+        get_avatar,
+        asgi=serve_get_avatar,
+        methods=["GET"],
+        tags=["avatars"],
+        response_model=AvatarFace,
+        responses=_responses(401, 404),
+        description="Interpolated at the server's clock, or at `at`; computed as the stream computes its "
+        "frames, so both show the same face at the same t. `?outputs=arkit,facs` adds the retargeting outputs "
+        "of /v1/face, layered with the avatar's stored `regions` and `speaking` (returned with them)."
+        + _AUTH_NOTE.format(scope="read"),
+        generate_unique_id_function=operation_id,
+    )
+    api.routes.append(get_route)
 
     @api.delete(
         "/v1/avatars/{avatar_id}",
