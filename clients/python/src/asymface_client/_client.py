@@ -34,6 +34,7 @@ from ._models import (
     Sample,
     SymmetricSource,
 )
+from ._pool import DEFAULT_LIMITS, remember_missing_sniffio
 from ._protocol import StreamSession
 from ._retry import DEFAULT_RETRY, Retry, after_error, after_response, may_have_run
 from ._streams import STREAM_RETRY, AsyncStream, Stream
@@ -101,8 +102,13 @@ class Client:
     ASYMFACE_API_KEYS. `timeout` is httpx's for each attempt: seconds allowed to connect, and between
     bytes sent or received (or an `httpx.Timeout`); `retry` says how often and for how long a 503 or a
     lost connection is retried (by default twice, honouring Retry-After, within 10 s; `Retry(count=0)`:
-    never). A 503 on a write means "unknown, retry": see `Retry`. `transport` goes to httpx unchanged (tests pass an
-    `httpx.MockTransport`). Use it as a context manager, or call `close()`.
+    never). A 503 on a write means "unknown, retry": see `Retry`. `limits` bounds the connections it opens
+    and keeps for reuse: by default 16, all kept (`httpx.Limits(max_connections=16,
+    max_keepalive_connections=16)`; httpx's own opens up to 100, one per call of a burst, and keeps 20).
+    Calls past the limit wait for a free connection within the timeout; a connection carries one call
+    at a time (HTTP/1.1), so threads sharing a `Client` have at most 16 calls in flight. `transport` goes
+    to httpx unchanged (tests pass an `httpx.MockTransport`), and then `limits` are the transport's.
+    Use it as a context manager, or call `close()`.
     """
 
     def __init__(
@@ -113,6 +119,7 @@ class Client:
         timeout: float | httpx.Timeout = DEFAULT_TIMEOUT,
         retry: Retry = DEFAULT_RETRY,
         headers: Mapping[str, str] | None = None,
+        limits: httpx.Limits = DEFAULT_LIMITS,
         transport: httpx.BaseTransport | None = None,
     ) -> None:
         self._base_url = base_url.rstrip("/")
@@ -120,7 +127,11 @@ class Client:
         self._timeout = timeout
         self._retry = retry
         self._http = httpx.Client(
-            base_url=self._base_url, timeout=timeout, headers=_headers(headers, api_key), transport=transport
+            base_url=self._base_url,
+            timeout=timeout,
+            headers=_headers(headers, api_key),
+            limits=limits,
+            transport=transport,
         )
 
     @property
@@ -438,7 +449,12 @@ class Client:
 
 
 class AsyncClient:
-    """The asyncio (and trio) twin of `Client`: the same methods, awaited; `aclose()` or `async with`."""
+    """The asyncio (and trio) twin of `Client`: the same methods, awaited; `aclose()` or `async with`.
+
+    Calls awaited together (`asyncio.gather`, a task group) are in flight together, up to `limits`'
+    `max_connections` (16 by default, see `Client`); more wait for a connection. Keep one client for
+    many calls: its connections are reused, where a client per call opens a connection per call.
+    """
 
     def __init__(
         self,
@@ -448,14 +464,20 @@ class AsyncClient:
         timeout: float | httpx.Timeout = DEFAULT_TIMEOUT,
         retry: Retry = DEFAULT_RETRY,
         headers: Mapping[str, str] | None = None,
+        limits: httpx.Limits = DEFAULT_LIMITS,
         transport: httpx.AsyncBaseTransport | None = None,
     ) -> None:
+        remember_missing_sniffio()
         self._base_url = base_url.rstrip("/")
         self._api_key = api_key
         self._timeout = timeout
         self._retry = retry
         self._http = httpx.AsyncClient(
-            base_url=self._base_url, timeout=timeout, headers=_headers(headers, api_key), transport=transport
+            base_url=self._base_url,
+            timeout=timeout,
+            headers=_headers(headers, api_key),
+            limits=limits,
+            transport=transport,
         )
 
     @property
