@@ -7,14 +7,17 @@ The reference is the same app with the route served by `AsgiRoute.endpoint_app`,
 from __future__ import annotations
 
 from collections.abc import Iterator
+from urllib.parse import parse_qsl
 
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from hypothesis import given
+from hypothesis import strategies as st
 from starlette.types import Receive, Scope, Send
 
 from asymface.api import create_app
-from asymface.api.face import AsgiRoute
+from asymface.api.face import AsgiRoute, plain_query
 from asymface.settings import Settings
 
 Answer = tuple[int, list[tuple[bytes, bytes]], bytes]
@@ -166,3 +169,16 @@ def test_get_answers_the_bytes_of_post(module_client: TestClient) -> None:
     )
     assert got.status_code == posted.status_code == 200
     assert got.content == posted.content
+
+
+NAMES = ("a", "b", "left", "")
+
+
+PIECES = st.sampled_from(["a", "b", "left", "=", "&", ";", "+", "%", "%61", "%2", "x"])
+
+
+@given(st.lists(PIECES, max_size=12).map("".join))
+def test_plain_query_reads_what_starlette_reads(text: str) -> None:
+    pairs = [pair for pair in parse_qsl(text, keep_blank_values=True) if pair[0] in NAMES]
+    found = dict(pairs)
+    assert plain_query(text.encode("latin-1"), NAMES) == (found if len(found) == len(pairs) else None)

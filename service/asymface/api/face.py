@@ -183,7 +183,12 @@ def plain_query(raw: bytes, names: Collection[str]) -> dict[str, str] | None:
     ignored, as FastAPI ignores them), or None when one of `names` is given twice (FastAPI decides then)."""
     if not raw:
         return {}
-    pairs = [pair for pair in parse_qsl(raw.decode("latin-1"), keep_blank_values=True) if pair[0] in names]
+    text = raw.decode("latin-1")
+    if "%" in text or "+" in text:
+        split = parse_qsl(text, keep_blank_values=True)
+    else:  # what parse_qsl does without escapes to undo, at a third of its cost: "a" is ("a", ""), "" is skipped
+        split = [(name, value) for name, _, value in (item.partition("=") for item in text.split("&") if item)]
+    pairs = [pair for pair in split if pair[0] in names]
     found = dict(pairs)
     return found if len(found) == len(pairs) else None
 
