@@ -703,7 +703,7 @@ export class AsymfaceClient {
   }
 
   /**
-   * GET /healthz: liveness, `{status: "ok"}`.
+   * GET /healthz: liveness, `{status: "ok", version}`.
    * @param {CallOptions} [options]
    * @returns {Promise<Health>}
    */

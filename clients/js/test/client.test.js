@@ -105,7 +105,9 @@ test("fitting Table 1 per axis gives back the published beta", async () => {
 });
 
 test("health and readiness", async () => {
-  assert.deepEqual(await client.health(), { status: "ok" });
+  const health = await client.health();
+  assert.equal(health.status, "ok");
+  assert.match(health.version, /^\d+\.\d+\.\d+/);
   assert.equal((await client.ready()).status, "ready");
 });
 
