@@ -30,6 +30,19 @@ def finished(session: StreamSession, out: list[Any]) -> list[str | bytes]:
     return [m.text() if isinstance(m, TextParts) else m for m in done]
 
 
+def paired(
+    c: Crowd, ids: list[str], limit: str, small: int, encoding: str = "json", **hello: Any
+) -> list[StreamSession]:
+    """Two sessions on `ids` alike but for Limits.<limit>: `small` (the job path) and unbounded (inline)."""
+    sessions = []
+    for value in (small, 10**9):
+        s = StreamSession(c, resolve, T0, Limits(**{limit: value}))
+        send(s, T0, type="hello", encoding=encoding, fps=10, **hello)
+        send(s, T0, type="subscribe", avatars=ids)
+        sessions.append(s)
+    return sessions
+
+
 def test_a_session_without_a_hello_closes_1008_at_the_hello_deadline() -> None:
     s = StreamSession(crowd()[0], resolve, T0, Limits(hello_timeout_s=5.0))
     assert s.next_deadline() == T0 + 5.0
@@ -79,13 +92,7 @@ def _big_crowd(n: int) -> tuple[Crowd, list[str]]:
 @pytest.mark.parametrize("changes_only", [False, True], ids=["full", "changes_only"])
 def test_a_large_json_frame_is_a_frame_job_whose_text_is_the_inline_frame(changes_only: bool) -> None:
     c, ids = _big_crowd(1500)
-    sessions = []
-    for inline in (10, 10**6):
-        s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=inline))
-        send(s, T0, type="hello", encoding="json", changes_only=changes_only)
-        send(s, T0, type="subscribe", avatars=ids)
-        sessions.append(s)
-    job_session, inline_session = sessions
+    job_session, inline_session = paired(c, ids, "inline_json_avatars", 10, "json", changes_only=changes_only)
     for t in (T0 + 0.01, T0 + 1.0):  # the first frame (full), then one tick later (changes_only: what moved)
         out = job_session.advance(t)
         jobs = [m for m in out if isinstance(m, FrameJob)]
@@ -95,13 +102,7 @@ def test_a_large_json_frame_is_a_frame_job_whose_text_is_the_inline_frame(change
 
 def test_a_resting_payload_over_the_inline_size_comes_as_text_parts_with_the_same_text() -> None:
     c, ids = crowd()[0], [f"n{i}" for i in range(20_000)]  # absent ids: neutral faces, all resting
-    sessions = []
-    for inline in (10, 10**6):
-        s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=inline))
-        send(s, T0, type="hello", encoding="json", fps=10)
-        send(s, T0, type="subscribe", avatars=ids)
-        sessions.append(s)
-    job_session, inline_session = sessions
+    job_session, inline_session = paired(c, ids, "inline_json_avatars", 10, "json")
     first = finished(job_session, job_session.advance(T0 + 0.01))
     assert first == finished(inline_session, inline_session.advance(T0 + 0.01))
     later = job_session.advance(T0 + 0.1)  # resting: the kept payload, over INLINE_JSON_BYTES, not copied
@@ -152,13 +153,7 @@ def _flow_crowd(n: int) -> tuple[Crowd, Any, list[str]]:
 
 def test_a_big_flowbank_refresh_is_a_bank_job_and_the_frames_equal_those_built_inline() -> None:
     c, writer, ids = _flow_crowd(300)
-    sessions = []
-    for inline in (100, 10**9):
-        s = StreamSession(c, resolve, T0, Limits(inline_bank_flows=inline))
-        send(s, T0, type="hello", encoding="binary", fps=10)
-        send(s, T0, type="subscribe", avatars=ids)
-        sessions.append(s)
-    job_session, inline_session = sessions
+    job_session, inline_session = paired(c, ids, "inline_bank_flows", 100, "binary")
     assert inline_session.bank_jobs() == []
 
     def tick(t: float) -> list[Any]:
@@ -192,13 +187,7 @@ def test_a_still_crowds_large_json_frame_is_gathered_in_the_job_and_equals_the_i
     c, writer = crowd()
     writer.set("n5", parse_target({"left": {"keyword": "happy"}, "transition_s": 0}, resolve), T0 - 10)
     ids = [f"n{i}" for i in range(3000)]
-    sessions = []
-    for inline in (10, 10**6):
-        s = StreamSession(c, resolve, T0, Limits(inline_json_avatars=inline))
-        send(s, T0, type="hello", encoding="json", fps=10)
-        send(s, T0, type="subscribe", avatars=ids)
-        sessions.append(s)
-    job_session, inline_session = sessions
+    job_session, inline_session = paired(c, ids, "inline_json_avatars", 10, "json")
     out = job_session.advance(T0 + 0.01)
     (job,) = [m for m in out if isinstance(m, FrameJob)]
     assert job.read_at == c.version  # it reads the crowd's rest faces itself
