@@ -151,8 +151,8 @@ class Limits:
 class FrameJob:
     """A JSON frame to encode in a worker thread: run() there, then StreamSession.finish(job, result).
 
-    Holds only its own data (ids, faces, outputs, or an encoded payload), so run() reads nothing the
-    session or the crowd may change meanwhile.
+    run() reads its own copies (ids, faces, outputs) and nothing the session may change meanwhile; a job
+    with `read_at` also reads the crowd's rest faces, and finish() drops it if the crowd changed since.
     """
 
     __slots__ = ("_build", "keep", "read_at", "seq", "skipped", "t")
@@ -662,19 +662,19 @@ class StreamSession:
                 if binary:
                     return _header(seq, t, count, skipped) + payload
                 return json_frame(seq, t, payload, skipped=skipped)
-            if not binary and self._still_job_fits(t):
+            still_from = None if binary else self._still_from(t)
+            if still_from is not None:
                 # Every avatar of the crowd rests: the faces are a gather of the cached rest faces, done in the
                 # worker thread with the encoding, unless the crowd changes meanwhile (finish() checks).
                 self.frames = seq + 1
                 self._pending_skips = 0
                 self._rest_key = None
                 crowd, ids = self.crowd, list(self._shared.ids)
-                rest_from = self._crowd_settled_from()
 
                 def gather_and_encode() -> bytes:
                     return json_avatars(ids, crowd.rest_fpa.take(crowd.rows(ids), axis=0))
 
-                return FrameJob(seq, t, skipped, gather_and_encode, (key, rest_from, len(ids), None), crowd.version)
+                return FrameJob(seq, t, skipped, gather_and_encode, (key, still_from, len(ids), None), crowd.version)
             views = self._views()
             fpa = self._faces(views, t)
             n = len(fpa)
@@ -747,22 +747,21 @@ class StreamSession:
         self._pending_skips = 0
         return _text_frame(seq, t, payload, skipped)
 
-    def _still_job_fits(self, t: float) -> bool:
-        """True when the next full JSON frame is a large gather of rest faces only: no outputs, no changes_only,
-        no "self", no flow in the crowd, and nothing in the crowd moving at t."""
-        return (
-            len(self._shared.ids) > self.limits.inline_json_avatars
-            and not self.changes_only
-            and self.outputs is None
-            and SELF not in self._own
-            and not self.crowd.flow_count
-            and not self._gather_on_loop
-            and self._crowd_settled_from() <= t
-        )
-
-    def _crowd_settled_from(self) -> float:
-        """The time from which no avatar of the shared crowd moves (row 0, the neutral sentinel, included)."""
-        return float(self.crowd.settle[: len(self.crowd) + 1].max())
+    def _still_from(self, t: float) -> float | None:
+        """When the next full JSON frame is a large gather of rest faces only (no outputs, no changes_only, no
+        "self", no flow in the crowd, nothing in the crowd moving at t): the time from which no avatar of the
+        crowd moves (row 0, the neutral sentinel, included). None otherwise."""
+        if (
+            len(self._shared.ids) <= self.limits.inline_json_avatars
+            or self.changes_only
+            or self.outputs is not None
+            or SELF in self._own
+            or self.crowd.flow_count
+            or self._gather_on_loop
+        ):
+            return None
+        settled_from = float(self.crowd.settle[: len(self.crowd) + 1].max())
+        return settled_from if settled_from <= t else None
 
     def _keep(self, key: tuple[int, int, int], t: float, rest_from: float, payload: bytes, count: int) -> None:
         """Keep a full frame's encoded avatars for the resting path when every avatar rests from t on (else
