@@ -271,6 +271,11 @@ class AsgiRoute(APIRoute):
 def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Mapping[str, Profile]) -> APIRouter:
     api = APIRouter(generate_unique_id_function=operation_id, tags=["face"])
 
+    def face_bytes(req: FaceRequest) -> bytes:
+        """The answer of POST and GET /v1/face to `req`."""
+        vad, fpa = face_arrays(req, lexicon, beta)
+        return face_json(vad, fpa, outputs(req, fpa, profiles))
+
     async def post_face(request: Request) -> Response:
         """A face from one emotion per side, with the paper's face-edit parameters and left bias."""
         raise AssertionError("documents POST /v1/face; serve_post_face serves it")  # pragma: no cover
@@ -279,8 +284,7 @@ def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Ma
         # The hot path as a plain ASGI callable: FastAPI's per-request endpoint handling (dependency solving,
         # response wrapping) cost more than the face itself. Errors still go to the app's handlers.
         req = FaceRequest.model_validate_json(await body.receive_body(scope, receive, max_body_bytes))
-        vad, fpa = face_arrays(req, lexicon, beta)
-        out = face_json(vad, fpa, outputs(req, fpa, profiles))
+        out = face_bytes(req)
         headers = [JSON_HEADER, (b"content-length", b"%d" % len(out))]
         await send({"type": "http.response.start", "status": 200, "headers": headers})
         await send({"type": "http.response.body", "body": out})
@@ -298,10 +302,6 @@ def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Ma
             generate_unique_id_function=operation_id,
         )
     )
-
-    def face_bytes(req: FaceRequest) -> bytes:
-        vad, fpa = face_arrays(req, lexicon, beta)
-        return face_json(vad, fpa, outputs(req, fpa, profiles))
 
     async def get_face(req: Annotated[FaceRequest, Depends(face_query)]) -> Response:
         """The same face as POST, from query parameters, for polling and curl."""

@@ -54,9 +54,6 @@ class Offload:
         """Jobs running or waiting now."""
         return self._held
 
-    def has_room(self) -> bool:
-        return self._held < self.capacity
-
     def submit(self, fn: Callable[..., T], *args: object) -> asyncio.Future[T]:
         """Start `fn(*args)` in a thread now; Busy if the pool is full. The future resolves on this loop."""
         if self._held >= self.capacity:
@@ -78,6 +75,3 @@ class Offload:
 
     def _release(self) -> None:
         self._held -= 1
-
-    def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
