@@ -118,8 +118,8 @@ def face_request(
     return body
 
 
-#: face()'s keyword arguments and their defaults, for the elements of faces().
-_FACE_DEFAULTS: dict[str, Any] = {
+#: The defaults of the emotion arguments that face() and Avatar.set share.
+_EMOTION_DEFAULTS: Mapping[str, Any] = {
     "right": None,
     "left_edits": None,
     "right_edits": None,
@@ -128,11 +128,10 @@ _FACE_DEFAULTS: dict[str, Any] = {
     "bias": 0.0,
     "bias_valence_weight": None,
     "symmetric_source": "left",
-    "beta": None,
-    "outputs": (),
-    "regions": None,
-    "speaking": False,
 }
+
+#: face()'s keyword arguments and their defaults, for the elements of faces().
+_FACE_DEFAULTS: dict[str, Any] = {**_EMOTION_DEFAULTS, "beta": None, "outputs": (), "regions": None, "speaking": False}
 
 
 def faces_request(faces: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
@@ -234,14 +233,7 @@ def avatar_target(
 
 #: The defaults of `Avatar.set`'s keyword arguments (a test keeps them equal), for `bulk_target`.
 SET_DEFAULTS: Mapping[str, Any] = {
-    "right": None,
-    "left_edits": None,
-    "right_edits": None,
-    "both_edits": None,
-    "inter_face": 0.0,
-    "bias": 0.0,
-    "bias_valence_weight": None,
-    "symmetric_source": "left",
+    **_EMOTION_DEFAULTS,
     "transition_s": 0.5,
     "ease": "smooth",
     "regions": None,
