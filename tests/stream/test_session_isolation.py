@@ -48,7 +48,7 @@ def test_a_session_without_a_hello_closes_1008_at_the_hello_deadline() -> None:
     assert s.next_deadline() == T0 + 5.0
     assert s.advance(T0 + 4.9) == [] and s.close is None
     s.advance(T0 + 5.0)
-    assert s.close is not None and s.close.code == CLOSE_POLICY and "hello" in s.close.reason
+    assert s.close is not None and s.close.code == CLOSE_POLICY and "hello" in s.close.reason and s.hello_missed
 
 
 def test_a_subscribe_before_any_hello_does_not_lift_the_deadline() -> None:

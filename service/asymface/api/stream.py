@@ -509,8 +509,7 @@ def router(
         alarm = streams.opened(session)
         try:
             await drive(websocket, session, streams, alarm, jobs, settings.ws_send_timeout_s)
-            if session.close is not None and session.close.reason.startswith("no hello"):
-                streams.no_hello += 1
+            streams.no_hello += session.hello_missed
         except (WebSocketDisconnect, OSError):
             log.info("stream client gone mid-send")  # an ordinary close: the client left, or a keepalive timed out
         except _Stalled:

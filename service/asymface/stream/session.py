@@ -287,6 +287,7 @@ class StreamSession:
         self.close: Close | None = None
         self.frames = 0  # frames sent
         self.skipped = 0  # ticks dropped, overall
+        self.hello_missed = False  # closed at the hello deadline
         self._own = Crowd(crowd.beta, max_avatars=1)
         self._shared = View(crowd)
         self._self = View(self._own, [SELF])
@@ -561,6 +562,7 @@ class StreamSession:
             return out
         if self._hello_by is not None and now >= self._hello_by:
             self.close = Close(CLOSE_POLICY, f"no hello within {self.limits.hello_timeout_s:g} s")
+            self.hello_missed = True
             return out
         now += EARLY_S
         if not self._streaming:
