@@ -77,7 +77,7 @@ def create_app(settings: Settings) -> FastAPI:
     errors.install(app, [route for router in routers for route in router.routes])
     openapi.install(app, [FaceRequest, FpaFace, FitRequest, AvatarTarget, AvatarFlowRequest, FlowRenderRequest])
     # The face editor at /, its assets and the JS client under /static (a mount at / would shadow 404s/405s).
-    app.add_middleware(stream.RawSend)  # added last: outermost, it sees the server's own WebSocket send
+    app.add_middleware(stream.RawSend)  # user middleware passes send on as is; the exception layer wraps it
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_api_route("/", editor, include_in_schema=False, response_class=FileResponse)
     hosts.install(app, settings)  # Host and Origin checks (DNS rebinding), CORS when origins are listed

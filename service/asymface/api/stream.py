@@ -62,8 +62,10 @@ class _Stalled(Exception):
 
 
 class RawSend:
-    """Pure ASGI middleware, outermost: gives the stream driver the server's own `send` of a WebSocket
-    (scope["asymface.send"]), which Starlette's exception handling wraps before the endpoint sees it."""
+    """Pure ASGI middleware: gives the stream driver the server's own `send` of a WebSocket
+    (scope["asymface.send"]), which Starlette's exception handling wraps before the endpoint sees it. It must
+    sit among the user middleware, outside that layer, with no middleware before it wrapping a WebSocket's
+    send (HostGuard and CORS pass it on as is; tests/e2e/test_stream_isolation.py checks it is reached)."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
