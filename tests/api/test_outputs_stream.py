@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 from pydantic import TypeAdapter
 
 from asymface.api import create_app
-from asymface.api.schemas import ServerMessage
+from asymface.api.messages import ServerMessage
 from asymface.settings import Settings
 from asymface.stream.crowd import AvatarState
 from asymface.stream.records import decode_record, encode_state

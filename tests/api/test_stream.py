@@ -15,7 +15,7 @@ from starlette.testclient import WebSocketTestSession
 from starlette.websockets import WebSocketDisconnect
 
 from asymface.api import create_app
-from asymface.api.schemas import ClientMessage, ServerMessage
+from asymface.api.messages import ClientMessage, ServerMessage
 from asymface.api.streamdoc import export
 from asymface.settings import Settings
 from asymface.stream.frames import decode_binary

@@ -17,7 +17,7 @@ from pydantic import TypeAdapter
 from ..settings import Settings
 from ..stream.frames import FLOATS_PER_AVATAR, HEADER, HEADER_FIELDS, RECORD, RECORD_FIELDS
 from ..stream.protocol import CLOSE_CODES, MAX_FPS, PROTOCOL_VERSION
-from .schemas import ClientMessage, ServerMessage
+from .messages import ClientMessage, ServerMessage
 
 DEFAULT_PATH = Path("openapi/stream.schema.json")
 
