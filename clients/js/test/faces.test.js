@@ -1,22 +1,11 @@
 // client.faces: POST /v1/faces. What it sends (a scripted fetch), then against a real server: each face is face(req)'s.
 import assert from "node:assert/strict";
-import { after, before, test } from "node:test";
+import { test } from "node:test";
 
 import { AsymfaceClient, AsymfaceError } from "../asymface.js";
-import { startServer } from "./server.js";
+import { useServer } from "./server.js";
 
-/** @type {AsymfaceClient} */
-let client;
-/** @type {() => Promise<void>} */
-let stopServer = async () => {};
-
-before(async () => {
-  const server = await startServer();
-  stopServer = server.stop;
-  client = new AsymfaceClient({ baseUrl: server.base });
-});
-
-after(() => stopServer());
+const server = useServer();
 
 const REQUESTS = [
   { left: "sad" },
@@ -47,15 +36,15 @@ test("faces sends one body of the Emotions face would send, and answers the list
 });
 
 test("each face of a batch is the face of its request alone", async () => {
-  const faces = await client.faces(REQUESTS);
+  const faces = await server.client.faces(REQUESTS);
   assert.equal(faces.length, REQUESTS.length);
-  for (const [i, req] of REQUESTS.entries()) assert.deepEqual(faces[i], await client.face(req), `faces[${i}]`);
+  for (const [i, req] of REQUESTS.entries()) assert.deepEqual(faces[i], await server.client.face(req), `faces[${i}]`);
   assert.deepEqual(Object.keys(faces[4].outputs ?? {}), ["arkit", "facs"]);
 });
 
 test("a bad element rejects naming it", async () => {
   try {
-    await client.faces([{ left: "sad" }, { left: "sad" }, { left: [1.5, 0, 0] }]);
+    await server.client.faces([{ left: "sad" }, { left: "sad" }, { left: [1.5, 0, 0] }]);
     assert.fail("expected a rejection");
   } catch (error) {
     assert.ok(error instanceof AsymfaceError);

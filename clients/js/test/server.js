@@ -2,7 +2,10 @@
 import { spawn } from "node:child_process";
 import { createServer } from "node:net";
 import path from "node:path";
+import { after, before } from "node:test";
 import { fileURLToPath } from "node:url";
+
+import { AsymfaceClient } from "../asymface.js";
 
 export const PACKAGE = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "..");
 export const PYTHON = process.env.ASYMFACE_PYTHON || path.resolve(PACKAGE, "../../.venv/bin/python");
@@ -79,4 +82,23 @@ export async function startServer({ port, env = {} } = {}) {
     throw error;
   }
   return { base, port, stop };
+}
+
+/**
+ * One server for a whole test file, registered with node:test: started before the file's first test, stopped
+ * after its last. The returned object's `client` (an AsymfaceClient of that server) is set by the time a test runs.
+ * @param {{port?: number, env?: Record<string, string>}} [options] as for startServer
+ * @returns {{client: AsymfaceClient}}
+ */
+export function useServer(options) {
+  const server = { client: /** @type {AsymfaceClient} */ (/** @type {unknown} */ (undefined)) };
+  /** @type {() => Promise<void>} */
+  let stop = async () => {};
+  before(async () => {
+    const started = await startServer(options);
+    stop = started.stop;
+    server.client = new AsymfaceClient({ baseUrl: started.base });
+  });
+  after(() => stop());
+  return server;
 }

@@ -4,11 +4,11 @@ import assert from "node:assert/strict";
 import { execFile } from "node:child_process";
 import { readFile } from "node:fs/promises";
 import path from "node:path";
-import { after, before, test } from "node:test";
+import { test } from "node:test";
 import { promisify } from "node:util";
 
 import { AsymfaceClient, AsymfaceError, decodeFrame } from "../asymface.js";
-import { PACKAGE, PYTHON, freePort, startServer } from "./server.js";
+import { PACKAGE, PYTHON, freePort, startServer, useServer } from "./server.js";
 
 const FRAME_TIMEOUT_MS = 10_000;
 const RECONNECT_TIMEOUT_MS = 40_000;
@@ -18,18 +18,7 @@ const KEYS = { ASYMFACE_API_KEYS: "read:reader-key-1,write:writer-key-1" };
 
 assert.equal(typeof globalThis.WebSocket, "function", "no global WebSocket: run node with --experimental-websocket");
 
-/** @type {AsymfaceClient} */
-let client;
-/** @type {() => Promise<void>} */
-let stopServer = async () => {};
-
-before(async () => {
-  const server = await startServer();
-  stopServer = server.stop;
-  client = new AsymfaceClient({ baseUrl: server.base });
-});
-
-after(() => stopServer());
+const server = useServer();
 
 let counter = 0;
 /** @param {string} prefix */
@@ -127,10 +116,10 @@ test("decodeFrame reads what the service's own encoder writes", async () => {
 for (const encoding of /** @type {const} */ (["binary", "json"])) {
   test(`${encoding} frames decode to the faces GET returns at their t`, async () => {
     const names = [fresh("enc-a"), fresh("enc-b")];
-    await client.avatar(names[0]).play(LOOP);
-    await client.avatar(names[1]).set({ left: "angry", right: "relaxed", bias: 0.4, transition_s: 0 });
+    await server.client.avatar(names[0]).play(LOOP);
+    await server.client.avatar(names[1]).set({ left: "angry", right: "relaxed", bias: 0.4, transition_s: 0 });
     const queue = frameQueue();
-    const stream = client.stream({ avatars: names, fps: 30, encoding, WebSocket: globalThis.WebSocket, ...queue });
+    const stream = server.client.stream({ avatars: names, fps: 30, encoding, WebSocket: globalThis.WebSocket, ...queue });
     try {
       await queue.until(() => queue.frames.length >= 12, "12 frames");
     } finally {
@@ -142,7 +131,7 @@ for (const encoding of /** @type {const} */ (["binary", "json"])) {
       assert.deepEqual(frame.ids, names);
       assert.ok(frame.fpa instanceof (encoding === "binary" ? Float32Array : Float64Array));
       for (const id of names) {
-        const face = await client.avatar(id).get({ at: frame.t });
+        const face = await server.client.avatar(id).get({ at: frame.t });
         const floats = frame.avatars.get(id);
         near(floats.subarray(0, 12), face.left.fpa, tolerance, `${id} left`);
         near(floats.subarray(12), face.right.fpa, tolerance, `${id} right`);
@@ -155,10 +144,10 @@ for (const encoding of /** @type {const} */ (["binary", "json"])) {
 
 test("frames move smoothly and monotonically to a new target", async () => {
   const name = fresh("smooth");
-  const avatar = client.avatar(name);
+  const avatar = server.client.avatar(name);
   await avatar.set({ left: "neutral", transition_s: 0 });
   const queue = frameQueue();
-  const stream = client.stream({ avatars: [name], fps: 60, ...queue });
+  const stream = server.client.stream({ avatars: [name], fps: 60, ...queue });
   let target;
   try {
     await queue.until(() => queue.frames.length > 0, "a first frame");
@@ -184,7 +173,7 @@ test("frames move smoothly and monotonically to a new target", async () => {
 test("subscribe and unsubscribe change a live stream", async () => {
   const [a, b] = [fresh("sub-a"), fresh("sub-b")];
   const queue = frameQueue();
-  const stream = client.stream({ avatars: [a], fps: 30, ...queue });
+  const stream = server.client.stream({ avatars: [a], fps: 30, ...queue });
   try {
     await queue.until(() => queue.frames.length > 0, "a first frame");
     assert.deepEqual(queue.frames[0].frame.ids, [a]);
@@ -202,9 +191,9 @@ test("subscribe and unsubscribe change a live stream", async () => {
 
 test("the stream resumes by itself after a server restart on the same port", { timeout: 120_000 }, async () => {
   const port = await freePort();
-  let server = await startServer({ port });
+  let restarting = await startServer({ port });
   try {
-    const local = new AsymfaceClient({ baseUrl: server.base });
+    const local = new AsymfaceClient({ baseUrl: restarting.base });
     const name = fresh("restart");
     await local.avatar(name).set({ left: "happy", transition_s: 0 });
     /** @type {import("../asymface.js").AsymfaceStream} */
@@ -214,8 +203,8 @@ test("the stream resumes by itself after a server restart on the same port", { t
     try {
       const lip = (/** @type {any} */ f) => f.frame.avatars.get(name)[RIGHT_LIP];
       await queue.until(() => queue.frames.some((f) => f.connection === 1 && lip(f) > 0.3), "happy frames");
-      await server.stop(); // uvicorn closes the stream with 1012, then nobody listens for a while
-      server = await startServer({ port });
+      await restarting.stop(); // uvicorn closes the stream with 1012, then nobody listens for a while
+      restarting = await startServer({ port });
       await queue.until(() => queue.frames.some((f) => f.connection === 2), "a frame after the restart", RECONNECT_TIMEOUT_MS);
       // The new server's memory hub starts empty: neutral until written again, on the same subscription.
       assert.equal(lip(queue.frames.find((f) => f.connection === 2)), 0);
@@ -228,7 +217,7 @@ test("the stream resumes by itself after a server restart on the same port", { t
       stream.close();
     }
   } finally {
-    await server.stop();
+    await restarting.stop();
   }
 });
 
@@ -245,13 +234,13 @@ test("without a server the stream ends with a network error after its attempts",
 });
 
 test("keys: a stream needs a read key in its hello, writes a write key", { timeout: 60_000 }, async () => {
-  const server = await startServer({ env: KEYS });
+  const keyed = await startServer({ env: KEYS });
   try {
-    const anonymous = new AsymfaceClient({ baseUrl: server.base }).stream({ avatars: ["x"] });
+    const anonymous = new AsymfaceClient({ baseUrl: keyed.base }).stream({ avatars: ["x"] });
     const refused = await anonymous.finished;
     assert.equal(refused?.code, "stream_closed");
     assert.equal(/** @type {any} */ (refused).closeCode, 1008);
-    const reader = new AsymfaceClient({ baseUrl: server.base, apiKey: "reader-key-1" });
+    const reader = new AsymfaceClient({ baseUrl: keyed.base, apiKey: "reader-key-1" });
     const queue = frameQueue();
     const stream = reader.stream({ avatars: ["x"], ...queue });
     try {
@@ -260,28 +249,28 @@ test("keys: a stream needs a read key in its hello, writes a write key", { timeo
       stream.close();
     }
     await assert.rejects(reader.avatar("x").set({ left: "sad" }), (/** @type {any} */ e) => e.status === 403);
-    const writer = new AsymfaceClient({ baseUrl: server.base, apiKey: "writer-key-1" });
+    const writer = new AsymfaceClient({ baseUrl: keyed.base, apiKey: "writer-key-1" });
     assert.equal((await writer.avatar("x").set({ left: "sad" })).id, "x");
   } finally {
-    await server.stop();
+    await keyed.stop();
   }
 });
 
 test("avatar handles set, play, get and delete; avatars pages; renderFlowFrames is float32", async () => {
   const name = fresh("handle");
-  const avatar = client.avatar(name);
+  const avatar = server.client.avatar(name);
   const start = await avatar.set({ left: "neutral", right: "happy", bias: -0.3, transition_s: 2, ease: "linear" });
   assert.ok(start.moving && Math.abs(/** @type {number} */ (start.until) - start.t - 2) < 1e-6);
   const rested = await avatar.get({ at: start.t + 5 });
   assert.ok(!rested.moving && Math.abs(rested.right.fpa[6] - 0.697004) < 1e-6);
-  const page = await client.avatars({ prefix: name });
+  const page = await server.client.avatars({ prefix: name });
   assert.deepEqual(page.avatars.map((a) => a.id), [name]);
   const played = await avatar.play({ ...LOOP, loop: false }, { loop: true, transition_s: 0 });
   assert.equal(played.until, null);
   assert.equal(await avatar.delete(), undefined);
   await assert.rejects(avatar.get(), (/** @type {any} */ e) => e.status === 404);
   const ramp = { left: [{ t: 0, emotion: { keyword: "neutral" } }, { t: 1, emotion: { keyword: "happy" } }] };
-  const [baked, frames] = await Promise.all([client.renderFlow({ flow: ramp, fps: 4 }), client.renderFlowFrames({ flow: ramp, fps: 4 })]);
+  const [baked, frames] = await Promise.all([server.client.renderFlow({ flow: ramp, fps: 4 }), server.client.renderFlowFrames({ flow: ramp, fps: 4 })]);
   assert.deepEqual([frames.count, frames.fps, frames.start, frames.fpa.length], [5, 4, 0, 5 * 24]);
   for (let k = 0; k < 5; k++) {
     near(frames.fpa.subarray(24 * k, 24 * k + 12), baked.left.fpa[k], 1e-6, `left ${k}`);
@@ -294,7 +283,7 @@ test("the README's stream snippet prints what its comment says", async () => {
   const blocks = [...readme.matchAll(/```js\n([\s\S]*?)```/g)].map((m) => m[1]);
   const lines = blocks[1].trim().split("\n");
   assert.match(lines[0], /^import \{ AsymfaceClient \} from "\.\/asymface\.js";$/);
-  const body = lines.slice(1).join("\n").replace("http://127.0.0.1:8000", client.baseUrl);
+  const body = lines.slice(1).join("\n").replace("http://127.0.0.1:8000", server.client.baseUrl);
   const printed = [];
   const AsyncFunction = Object.getPrototypeOf(async () => {}).constructor;
   const run = new AsyncFunction("AsymfaceClient", "console", body)(AsymfaceClient, { log: (...args) => printed.push(args) });
