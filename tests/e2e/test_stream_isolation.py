@@ -21,7 +21,7 @@ from asymface.api import create_app, stream
 from asymface.settings import Settings
 from asymface.stream.frames import decode_binary
 
-from ..support import Service, free_port
+from ..support import Service, free_port, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -146,12 +146,9 @@ def test_the_driver_reaches_uvicorns_websocket_protocol_for_writability_and_abor
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     try:
+        wait_for(lambda: server.started, 20, "uvicorn to start", 0.05)
 
         async def main() -> None:
-            deadline = time.monotonic() + 20
-            while not server.started:
-                assert time.monotonic() < deadline, "uvicorn did not start"
-                await asyncio.sleep(0.05)
             async with connect(f"ws://127.0.0.1:{port}/v1/stream") as ws:
                 await ws.send(json.dumps({"type": "hello"}))
                 assert (await _recv(ws))["type"] == "ready"

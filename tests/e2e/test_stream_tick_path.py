@@ -7,7 +7,6 @@ from __future__ import annotations
 import asyncio
 import json
 import threading
-import time
 
 import httpx
 import numpy as np
@@ -19,7 +18,7 @@ from asymface.api import create_app, stream
 from asymface.settings import Settings
 from asymface.stream.frames import decode_binary, encode_binary
 
-from ..support import free_port
+from ..support import free_port, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -52,10 +51,7 @@ def test_the_ticker_writes_resting_frames_without_waking_each_sessions_loop(monk
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     try:
-        deadline = time.monotonic() + 20
-        while not server.started:
-            assert time.monotonic() < deadline, "uvicorn did not start"
-            time.sleep(0.05)
+        wait_for(lambda: server.started, 20, "uvicorn to start", 0.05)
         base = f"http://127.0.0.1:{port}"
         httpx.put(f"{base}/v1/avatars/a", json={"left": {"keyword": "happy"}, "transition_s": 0}, timeout=10)
         face = httpx.get(f"{base}/v1/avatars/a", timeout=10).json()
