@@ -125,6 +125,41 @@ namespace Asymface.Tests
         }
 
         [Test]
+        public void AnAnswerOfAnotherMediaTypeIsUnexpected()
+        {
+            var svg = With(new ScriptedHandler().Then(200, Ok));
+            var error = Assert.Throws<UnexpectedResponseException>(() => svg.FaceSvgAsync(new FaceRequest("happy")).GetAwaiter().GetResult());
+            StringAssert.Contains("POST http://asymface.test/v1/face.svg: expected image/svg+xml, got application/json", error.Detail);
+            var binary = With(new ScriptedHandler().Then(200, Ok));
+            error = Assert.Throws<UnexpectedResponseException>(() => binary.RenderFlowBinaryAsync("{}").GetAwaiter().GetResult());
+            StringAssert.Contains("expected application/octet-stream, got application/json", error.Detail);
+            Assert.That(error.Status, Is.EqualTo(200));
+            // A parameter on the media type is no reason to refuse the answer.
+            var drawn = With(new ScriptedHandler().Then(200, "<svg/>", type: "image/svg+xml"));
+            Assert.That(drawn.FaceSvgAsync(new FaceRequest("happy")).Result, Is.EqualTo("<svg/>"));
+        }
+
+        [Test]
+        public void AnAnswerWithoutItsListIsUnexpected()
+        {
+            const string Other = @"{""other"": []}";
+            var calls = new Dictionary<string, Func<AsymfaceClient, Task>>
+            {
+                { "POST /v1/faces", c => c.FacesAsync(new[] { new FaceRequest("happy") }) },
+                { "GET /v1/keywords", c => c.KeywordsAsync() },
+                { "GET /v1/model/samples", c => c.SamplesAsync() },
+                { "PUT /v1/avatars", c => c.Avatars.PutManyAsync(new Dictionary<string, AvatarTarget> { { "a", "happy" } }) },
+            };
+            foreach (var call in calls)
+            {
+                var client = With(new ScriptedHandler().Then(200, Other));
+                var error = Assert.Throws<UnexpectedResponseException>(() => call.Value(client).GetAwaiter().GetResult(), call.Key);
+                StringAssert.StartsWith("cannot read the answer to " + call.Key.Split(' ')[0], error.Detail, call.Key);
+                StringAssert.Contains(call.Key.Split(' ')[1], error.Detail, call.Key);
+            }
+        }
+
+        [Test]
         public void TheDelaysAreThePythonClients()
         {
             var retry = new Retry();

@@ -118,8 +118,8 @@ namespace Asymface
         public async Task<IList<Face>> FacesAsync(IEnumerable<FaceRequest> faces, CancellationToken cancellationToken = default(CancellationToken))
         {
             var list = new JArray(faces.Select(f => f.ToJson()));
-            var doc = await SendJsonAsync<JObject>(new Call("POST", "/v1/faces", new JObject { { "faces", list } }), cancellationToken).ConfigureAwait(false);
-            return Read<List<Face>>(doc["faces"], "POST /v1/faces");
+            var call = new Call("POST", "/v1/faces", new JObject { { "faces", list } }) { Field = "faces" };
+            return await SendJsonAsync<List<Face>>(call, cancellationToken).ConfigureAwait(false);
         }
 
         /// <summary>GET /v1/face: the same face as FaceAsync, from a query string (cacheable; no edits, beta or regions).</summary>
@@ -154,10 +154,8 @@ namespace Asymface
             var q = new List<KeyValuePair<string, string>>();
             if (mirror) q.Add(Pair("mirror", "true"));
             if (size.HasValue) q.Add(Pair("size", size.Value.ToString(CultureInfo.InvariantCulture)));
-            var answer = await SendAsync(new Call("POST", "/v1/face.svg" + Query(q), request.ToJson()), cancellationToken).ConfigureAwait(false);
-            if (!answer.ContentType.Contains("svg"))
-                throw Unexpected(answer, "expected image/svg+xml, got " + answer.ContentType);
-            return answer.Text;
+            var call = new Call("POST", "/v1/face.svg" + Query(q), request.ToJson()) { Expect = "image/svg+xml" };
+            return (await SendAsync(call, cancellationToken).ConfigureAwait(false)).Text;
         }
 
         // --- lexicon and model ---------------------------------------------------------------------
@@ -168,8 +166,8 @@ namespace Asymface
             var q = new List<KeyValuePair<string, string>>();
             if (!string.IsNullOrEmpty(prefix)) q.Add(Pair("prefix", prefix));
             if (limit.HasValue) q.Add(Pair("limit", limit.Value.ToString(CultureInfo.InvariantCulture)));
-            var doc = await SendJsonAsync<JObject>(new Call("GET", "/v1/keywords" + Query(q), null), cancellationToken).ConfigureAwait(false);
-            return Read<List<Keyword>>(doc["keywords"], "GET /v1/keywords");
+            var call = new Call("GET", "/v1/keywords" + Query(q), null) { Field = "keywords" };
+            return await SendJsonAsync<List<Keyword>>(call, cancellationToken).ConfigureAwait(false);
         }
 
         /// <summary>GET /v1/keywords/{word}: one keyword's VAD and source; an unknown word raises UnknownKeywordException
@@ -188,8 +186,8 @@ namespace Asymface
         /// <summary>GET /v1/model/samples: Table 1's 18 emotions with VAD and FPA intensities.</summary>
         public async Task<IList<Sample>> SamplesAsync(CancellationToken cancellationToken = default(CancellationToken))
         {
-            var doc = await SendJsonAsync<JObject>(new Call("GET", "/v1/model/samples", null), cancellationToken).ConfigureAwait(false);
-            return Read<List<Sample>>(doc["samples"], "GET /v1/model/samples");
+            var call = new Call("GET", "/v1/model/samples", null) { Field = "samples" };
+            return await SendJsonAsync<List<Sample>>(call, cancellationToken).ConfigureAwait(false);
         }
 
         /// <summary>POST /v1/model/fit: beta fitted to `samples`, method "per-axis" (the default) or "joint".</summary>
@@ -249,9 +247,8 @@ namespace Asymface
             CancellationToken cancellationToken = default(CancellationToken))
         {
             var body = RenderBody(flow, fps, start, end, biasValenceWeight, symmetricSource);
-            var answer = await SendAsync(new Call("POST", "/v1/flows/render", body) { Accept = "application/octet-stream" }, cancellationToken).ConfigureAwait(false);
-            if (!answer.ContentType.Contains("octet-stream"))
-                throw Unexpected(answer, "expected application/octet-stream, got " + answer.ContentType);
+            const string Binary = "application/octet-stream";
+            var answer = await SendAsync(new Call("POST", "/v1/flows/render", body) { Accept = Binary, Expect = Binary }, cancellationToken).ConfigureAwait(false);
             int count;
             string frames;
             if (!answer.Headers.TryGetValue("x-asymface-frames", out frames) || !int.TryParse(frames, NumberStyles.None, CultureInfo.InvariantCulture, out count)
@@ -320,6 +317,15 @@ namespace Asymface
             /// <summary>Replaces the client's Accept header.</summary>
             public string Accept;
 
+            /// <summary>The media type a successful answer must have (image/svg+xml, application/octet-stream); null:
+            /// any. Matched by its subtype's name (svg, octet-stream) within the answer's Content-Type, which may carry
+            /// parameters (; charset=utf-8).</summary>
+            public string Expect;
+
+            /// <summary>The field of the answer's JSON object that holds the result ("faces", "keywords"); null: the
+            /// whole document.</summary>
+            public string Field;
+
             public bool IsAnswer(int status, bool unknown)
             {
                 return (status >= 200 && status < 300) || Answers.Contains(status) || (unknown && AnswersAfterUnknown.Contains(status));
@@ -339,6 +345,7 @@ namespace Asymface
             public string Text { get { return Encoding.UTF8.GetString(Bytes); } }
         }
 
+        /// <summary>SendAsync, then the answer's JSON (or its call's Field of it) read as a T; 204: default(T).</summary>
         internal async Task<T> SendJsonAsync<T>(Call call, CancellationToken cancellationToken)
         {
             var answer = await SendAsync(call, cancellationToken).ConfigureAwait(false);
@@ -351,6 +358,11 @@ namespace Asymface
             catch (JsonException exc)
             {
                 throw Unexpected(answer, exc.Message, exc);
+            }
+            if (call.Field != null)
+            {
+                var fields = doc as JObject;
+                doc = fields == null ? null : fields[call.Field];
             }
             return Read<T>(doc, answer.What);
         }
@@ -375,6 +387,8 @@ namespace Asymface
             return new UnexpectedResponseException(answer.Status, "unexpected_response", "cannot read the answer to " + answer.What + ": " + why, inner);
         }
 
+        /// <summary>The one send loop: `call` sent (and retried as Retry says) until an answer it takes, of the
+        /// media type it expects; every other outcome raised as the client's error.</summary>
         internal async Task<Answer> SendAsync(Call call, CancellationToken cancellationToken)
         {
             // Serialized once, by Newtonsoft, for every attempt; NaN goes as the JSON token NaN, so the service's 422
@@ -431,7 +445,7 @@ namespace Asymface
                     }
                     if (answer != null)
                     {
-                        if (call.IsAnswer(answer.Status, unknown)) return answer;
+                        if (call.IsAnswer(answer.Status, unknown)) return Checked(call, answer);
                         wait = Retry.AfterResponse(attempt, call.Idempotent, answer.Status, RetryAfter(answer), started.Elapsed.TotalSeconds);
                         if (wait == null) throw Errors.FromBody(answer.Status, answer.Reason, answer.Text, what);
                         unknown = true;
@@ -447,6 +461,16 @@ namespace Asymface
                 await Task.Delay(TimeSpan.FromSeconds(wait.Value), cancellationToken).ConfigureAwait(false);
                 attempt++;
             }
+        }
+
+        /// <summary>`answer`, if it has the media type `call` expects; else an UnexpectedResponseException.</summary>
+        static Answer Checked(Call call, Answer answer)
+        {
+            if (call.Expect == null) return answer;
+            string subtype = call.Expect.Substring(call.Expect.IndexOf('/') + 1).Split('+')[0];
+            if (!answer.ContentType.Contains(subtype))
+                throw Unexpected(answer, "expected " + call.Expect + ", got " + answer.ContentType);
+            return answer;
         }
 
         static async Task<Answer> ReadAnswer(HttpResponseMessage response, string what)

@@ -151,12 +151,8 @@ namespace Asymface
         {
             var avatars = new JObject();
             foreach (var t in targets) avatars[t.Key] = t.Value.ToJson();
-            var call = new AsymfaceClient.Call("PUT", "/v1/avatars", new JObject { { "avatars", avatars } });
-            var doc = await client.SendJsonAsync<JObject>(call, cancellationToken).ConfigureAwait(false);
-            var writes = doc["avatars"] as JObject;
-            if (writes == null)
-                throw new UnexpectedResponseException(null, "unexpected_response", "cannot read the answer to PUT /v1/avatars: no avatars");
-            return writes.ToObject<Dictionary<string, AvatarWrite>>();
+            var call = new AsymfaceClient.Call("PUT", "/v1/avatars", new JObject { { "avatars", avatars } }) { Field = "avatars" };
+            return await client.SendJsonAsync<Dictionary<string, AvatarWrite>>(call, cancellationToken).ConfigureAwait(false);
         }
     }
 }
