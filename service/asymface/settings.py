@@ -118,6 +118,11 @@ class Settings(BaseSettings):
     cors_origins: str = Field(
         "", description="Comma-separated browser origins allowed to call the API and open streams (`*`: any)."
     )
+    fast_paths: bool = Field(
+        True,
+        description="Answer POST/GET /v1/face and GET /v1/avatars/{id} ahead of the middleware stack when it "
+        "would not change the answer; false: every request through it (e.g. for OpenTelemetry tracing).",
+    )
     limit_concurrency: int = Field(
         0, ge=0, description="uvicorn's limit_concurrency: connections plus tasks before 503s (0: no limit)."
     )

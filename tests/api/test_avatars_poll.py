@@ -1,4 +1,4 @@
-"""GET /v1/avatars/{id}'s plain ASGI callable (api/avatars.py serve_get_avatar) against FastAPI's own handling
+"""GET /v1/avatars/{id}'s plain ASGI callable (api/avatars.py answer_get_avatar) against FastAPI's own handling
 of get_avatar (`AsgiRoute.endpoint_app`, as before the fast path): every answer must be the same bytes."""
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from fastapi.testclient import TestClient
 from starlette.types import Receive, Scope, Send
 
 from asymface.api import create_app
+from asymface.api.app import Asymface
 from asymface.settings import Settings
 
 from .test_face_fast import Answer, route_of
@@ -52,7 +53,7 @@ def keyed_client() -> Iterator[TestClient]:
 
 
 def fast_and_reference(client: TestClient, url: str, headers: dict[str, str] | None = None) -> tuple[Answer, Answer]:
-    assert isinstance(client.app, FastAPI)
+    assert isinstance(client.app, Asymface)
     route = route_of(client.app, PATH, "GET")
 
     def answer() -> Answer:
@@ -60,12 +61,12 @@ def fast_and_reference(client: TestClient, url: str, headers: dict[str, str] | N
         return r.status_code, list(r.headers.raw), r.content
 
     fast = answer()
-    served = route.app
-    route.app = route.endpoint_app
+    served, fast_paths = route.app, client.app.fast
+    route.app, client.app.fast = route.endpoint_app, None
     try:
         reference = answer()
     finally:
-        route.app = served
+        route.app, client.app.fast = served, fast_paths
     return fast, reference
 
 

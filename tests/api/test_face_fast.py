@@ -1,4 +1,4 @@
-"""GET /v1/face's plain ASGI callable (api/face.py serve_get_face) against FastAPI's own handling of get_face.
+"""GET /v1/face's plain ASGI callable (api/face.py answer_get_face) against FastAPI's own handling of get_face.
 
 The reference is the same app with the route served by `AsgiRoute.endpoint_app`, i.e. FastAPI validating
 `face_query`'s parameters as it did before the fast path: every answer must be the same bytes.
@@ -17,7 +17,9 @@ from hypothesis import strategies as st
 from starlette.types import Receive, Scope, Send
 
 from asymface.api import create_app
-from asymface.api.face import AsgiRoute, plain_query
+from asymface.api.app import Asymface
+from asymface.api.face import plain_query
+from asymface.api.fast import AsgiRoute
 from asymface.settings import Settings
 
 Answer = tuple[int, list[tuple[bytes, bytes]], bytes]
@@ -36,15 +38,15 @@ def answer(client: TestClient, url: str) -> Answer:
 
 def fast_and_reference(client: TestClient, path: str, url: str) -> tuple[Answer, Answer]:
     """The answer of the app as it is, then of the same app with FastAPI serving the route's endpoint."""
-    assert isinstance(client.app, FastAPI)
+    assert isinstance(client.app, Asymface)
     route = route_of(client.app, path, "GET")
     fast = answer(client, url)
-    served = route.app
-    route.app = route.endpoint_app
+    served, fast_paths = route.app, client.app.fast
+    route.app, client.app.fast = route.endpoint_app, None
     try:
         reference = answer(client, url)
     finally:
-        route.app = served
+        route.app, client.app.fast = served, fast_paths
     return fast, reference
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from fastapi import FastAPI
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.types import Receive, Scope, Send
 
 from .. import __version__, gallery
 from ..core.lexicon import build_lexicon
@@ -21,6 +22,7 @@ from ..hub import open_hub
 from ..settings import Settings
 from . import avatars, errors, face, faces, flows, head, health, hosts, lexicon, model, openapi, stream
 from .auth import Keys
+from .fast import AsgiRoute, FastPaths
 from .schemas import AvatarFlowRequest, AvatarTarget, FaceRequest, FitRequest, FlowRenderRequest, FpaFace
 
 DESCRIPTION = """Asymmetric facial expressions from Valence-Arousal-Dominance, after Ahn, Gobron, Thalmann
@@ -49,6 +51,20 @@ def gallery_page() -> HTMLResponse:
     return HTMLResponse(_gallery_html())
 
 
+class Asymface(FastAPI):
+    """FastAPI, with the hot routes answered ahead of its middleware when that changes nothing (api/fast.py)."""
+
+    fast: FastPaths | None = None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if self.fast is not None and scope["type"] == "http":
+            route = self.fast.route(scope)
+            if route is not None:
+                await self.fast.serve(route, scope, receive, send, super().__call__)
+                return
+        await super().__call__(scope, receive, send)
+
+
 def create_app(settings: Settings) -> FastAPI:
     lex = build_lexicon(settings.lexicons)
     profiles = load_profiles(Path(settings.profiles_dir) if settings.profiles_dir else None)
@@ -63,7 +79,7 @@ def create_app(settings: Settings) -> FastAPI:
         reconnect_max_s=settings.hub_reconnect_max_s,
     )
     streams = stream.Streams()
-    app = FastAPI(
+    app = Asymface(
         title="asymface",
         version=__version__,
         description=DESCRIPTION,
@@ -100,6 +116,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.add_api_route("/", editor, include_in_schema=False, response_class=FileResponse)
     app.add_api_route("/gallery", gallery_page, include_in_schema=False, response_class=HTMLResponse)
     hosts.install(app, settings)  # Host and Origin checks (DNS rebinding), CORS when origins are listed
+    if settings.fast_paths:
+        app.fast = FastPaths([r for r in app.router.routes if isinstance(r, AsgiRoute)], hosts.Plain(settings))
     return app
 
 

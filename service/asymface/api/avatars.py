@@ -22,7 +22,7 @@ from fastapi import APIRouter, FastAPI, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from starlette.datastructures import Headers
 from starlette.responses import Response
-from starlette.types import Receive, Scope, Send
+from starlette.types import Scope
 
 from ..core.asymmetry import edit
 from ..core.decimals import round_decimals, round_time
@@ -40,6 +40,7 @@ from ..stream.views import View, evaluate
 from . import body, face
 from .auth import Keys, key_from_headers
 from .errors import InvalidRequest, describe
+from .fast import AsgiRoute
 from .offload import Offload
 from .openapi import operation_id
 from .schemas import (
@@ -111,6 +112,41 @@ def face_body(view: View, t: float, plan: OutputPlan | None = None) -> dict[str,
         "expires": round_time(state.expires),
         **extra,
     }
+
+
+class Resting:
+    """The GET /v1/avatars/{id} answers of avatars at rest, but for their `t`: a poll of an avatar that has
+    settled (the game engine's usual case) splices the time into the answer kept for its state.
+
+    A settled avatar's document is a function of its state (states never change: a write makes a new one) and
+    of `?outputs=`, except for "t"; face_body puts "t" second, after the id, so the answer is
+    `{"id":ID,"t":` + t + the rest. Kept per avatar id, at most ENTRIES ids (the oldest dropped first), and
+    only for t at or after the state settles (an avatar in a flow never does). Used on the event loop only.
+    """
+
+    ENTRIES = 4096
+
+    __slots__ = ("kept",)
+
+    def __init__(self) -> None:
+        self.kept: dict[str, tuple[AvatarState, str | None, bytes, bytes]] = {}
+
+    def get(self, state: AvatarState, outputs: str | None, t: float) -> bytes | None:
+        kept = self.kept.get(state.id)
+        if kept is None or kept[0] is not state or kept[1] != outputs or not t >= state.settle:
+            return None
+        return kept[2] + orjson.dumps(t, option=_JSON) + kept[3]
+
+    def keep(self, state: AvatarState, outputs: str | None, t: float, out: bytes) -> None:
+        if not t >= state.settle:
+            return
+        head = orjson.dumps({"id": state.id, "t": t}, option=_JSON)[:-1]  # b'{"id":ID,"t":T'
+        if not out.startswith(head + b","):
+            return  # not face_body's order: never splice what this class cannot reproduce
+        if state.id not in self.kept and len(self.kept) >= self.ENTRIES:
+            del self.kept[next(iter(self.kept))]
+        time = orjson.dumps(t, option=_JSON)
+        self.kept[state.id] = (state, outputs, head[: len(head) - len(time)], out[len(head) :])
 
 
 # --- PUT /v1/avatars: many avatars in one write ------------------------------------------------------
@@ -335,14 +371,22 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
             ),
         )
 
+    resting = Resting()
+
     def avatar_bytes(avatar_id: str, headers: Mapping[str, str], at: float | None, outputs: str | None) -> bytes:
         keys.check(key_from_headers(headers), "read")
-        wanted = query_outputs(outputs)
-        plan = OutputPlan(wanted, table) if wanted else None
         now = round_time(hub.now())
-        if hub.crowd.get(avatar_id, now) is None:
+        state = hub.crowd.get(avatar_id, now)
+        if state is None:
             raise UnknownAvatar(avatar_id)
-        return orjson.dumps(face_body(View(hub.crowd, [avatar_id]), now if at is None else at, plan), option=_JSON)
+        t = now if at is None else at
+        out = resting.get(state, outputs, t)
+        if out is None:
+            wanted = query_outputs(outputs)
+            plan = OutputPlan(wanted, table) if wanted else None
+            out = orjson.dumps(face_body(View(hub.crowd, [avatar_id]), t, plan), option=_JSON)
+            resting.keep(state, outputs, t, out)
+        return out
 
     async def get_avatar(
         avatar_id: AvatarIdPath,
@@ -356,26 +400,25 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         ] = None,
     ) -> Response:
         """A live avatar's face now."""
-        # Served by FastAPI only for what serve_get_avatar passes on (invalid or unusually written parameters).
+        # Served by FastAPI only for what answer_get_avatar passes on (invalid or unusually written parameters).
         return Response(avatar_bytes(avatar_id, request.headers, at, outputs), media_type="application/json")
 
-    async def serve_get_avatar(scope: Scope, receive: Receive, send: Send) -> None:
-        # The game engine's poll as a plain ASGI callable (face.serve_get_face's reasons): the same bytes and
-        # errors as get_avatar, which FastAPI serves for any parameter not plainly valid.
+    def answer_get_avatar(scope: Scope, body: bytes) -> bytes | None:
+        # The game engine's poll (face.answer_get_face's reasons): the same bytes and errors as get_avatar,
+        # which FastAPI serves for any parameter not plainly valid.
         avatar_id: str = scope["path_params"]["avatar_id"]
         q = face.plain_query(scope["query_string"], _AVATAR_QUERY)
         if q is not None and _AVATAR_ID.fullmatch(avatar_id) and face.plain_text(q.get("outputs"), 0, 200):
             text = q.get("at")
             at = None if text is None else face.plain_float(text, 0.0)
             if text is None or at is not None:
-                await face.send_json(send, avatar_bytes(avatar_id, Headers(scope=scope), at, q.get("outputs")))
-                return
-        await get_route.endpoint_app(scope, receive, send)
+                return avatar_bytes(avatar_id, Headers(scope=scope), at, q.get("outputs"))
+        return None
 
-    get_route = face.AsgiRoute(
+    get_route = AsgiRoute(
         "/v1/avatars/{avatar_id}",
         get_avatar,
-        asgi=serve_get_avatar,
+        answer=answer_get_avatar,
         methods=["GET"],
         tags=["avatars"],
         response_model=AvatarFace,

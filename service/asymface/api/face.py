@@ -1,20 +1,19 @@
 """Routes POST /v1/face and GET /v1/face: wire -> arrays -> `core.asymmetry.compose` -> JSON bytes.
 
-The hot path of the service: one pydantic-core parse, one vectorized compose, one orjson dump. Here too
-`AsgiRoute` and the plain query reading of the polling routes (GET /v1/face, GET /v1/avatars/{id}).
+The hot path of the service: one pydantic-core parse, one vectorized compose, one orjson dump, answered by
+`fast.AsgiRoute`. Here too the plain query reading of the polling routes (GET /v1/face, GET /v1/avatars/{id}).
 """
 
 import re
-from collections.abc import Callable, Collection, Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Annotated, Any, Literal
 from urllib.parse import parse_qsl
 
 import numpy as np
 import orjson
 from fastapi import APIRouter, Depends, Query, Request
-from fastapi.routing import APIRoute
 from starlette.responses import Response
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.types import Scope
 
 from ..core.asymmetry import (
     BIAS_RANGE,
@@ -31,6 +30,7 @@ from ..core.render import render_svg
 from ..core.retarget import Profile
 from ..stream.outputs import DEFAULT_REGIONS, OutputPlan, layer, parse_outputs, parse_regions
 from . import body
+from .fast import AsgiRoute
 from .openapi import operation_id
 from .schemas import Edits, Emotion, ErrorBody, FaceRequest, FaceResponse, FpaFace, OutputSpec, Regions
 
@@ -127,7 +127,7 @@ def query_request(
     outputs: str | None,
     speaking: bool,
 ) -> FaceRequest:
-    """The FaceRequest of GET /v1/face's validated parameters: `face_query` and `serve_get_face` both call it."""
+    """The FaceRequest of GET /v1/face's validated parameters: `face_query` and `answer_get_face` both call it."""
     targets: list[str | OutputSpec] = [t.strip() for t in (outputs or "").split(",") if t.strip()]
     return FaceRequest(
         left=parse_side(left, "left"),
@@ -239,31 +239,6 @@ def _svg(req: FaceRequest, lexicon: Lexicon, beta: np.ndarray, options: dict[str
     return Response(render_svg(fpa[0], fpa[1], **options), media_type="image/svg+xml")
 
 
-#: The Content-Type of every JSON answer of the plain ASGI callables.
-JSON_HEADER = (b"content-type", b"application/json")
-
-
-async def send_json(send: Send, out: bytes) -> None:
-    """A 200 of `out` as Starlette's Response(out, media_type="application/json") sends it, in its header order
-    (the order serve_post_face has always sent is the other one, kept as it is)."""
-    headers = [(b"content-length", b"%d" % len(out)), JSON_HEADER]
-    await send({"type": "http.response.start", "status": 200, "headers": headers})
-    await send({"type": "http.response.body", "body": out})
-
-
-class AsgiRoute(APIRoute):
-    """An APIRoute documented from `endpoint` (for OpenAPI) and served by `asgi`, a plain ASGI callable.
-
-    `endpoint_app` is FastAPI's own handling of `endpoint`: where `asgi` passes a request it does not read
-    itself (an invalid one), so that FastAPI validates it and words the error.
-    """
-
-    def __init__(self, path: str, endpoint: Callable[..., Any], *, asgi: ASGIApp, **kwargs: Any) -> None:
-        super().__init__(path, endpoint, **kwargs)
-        self.endpoint_app: ASGIApp = self.app
-        self.app = asgi
-
-
 def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Mapping[str, Profile]) -> APIRouter:
     api = APIRouter(generate_unique_id_function=operation_id, tags=["face"])
 
@@ -274,22 +249,21 @@ def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Ma
 
     async def post_face(request: Request) -> Response:
         """A face from one emotion per side, with the paper's face-edit parameters and left bias."""
-        raise AssertionError("documents POST /v1/face; serve_post_face serves it")  # pragma: no cover
+        raise AssertionError("documents POST /v1/face; answer_post_face answers it")  # pragma: no cover
 
-    async def serve_post_face(scope: Scope, receive: Receive, send: Send) -> None:
-        # The hot path as a plain ASGI callable: FastAPI's per-request endpoint handling (dependency solving,
-        # response wrapping) cost more than the face itself. Errors still go to the app's handlers.
-        req = FaceRequest.model_validate_json(await body.receive_body(scope, receive, max_body_bytes))
-        out = face_bytes(req)
-        headers = [JSON_HEADER, (b"content-length", b"%d" % len(out))]
-        await send({"type": "http.response.start", "status": 200, "headers": headers})
-        await send({"type": "http.response.body", "body": out})
+    def answer_post_face(scope: Scope, body: bytes) -> bytes:
+        # FastAPI's per-request endpoint handling (dependency solving, response wrapping) cost more than the
+        # face itself. A validation or keyword error raises, for the app's handlers to word.
+        return face_bytes(FaceRequest.model_validate_json(body))
 
     api.routes.append(
         AsgiRoute(
             "/v1/face",
             post_face,
-            asgi=serve_post_face,
+            answer=answer_post_face,
+            body_limit=max_body_bytes,
+            pure=True,
+            length_first=False,  # the order POST /v1/face has always sent
             methods=["POST"],
             tags=["face"],
             response_model=FaceResponse,
@@ -301,29 +275,28 @@ def router(lexicon: Lexicon, beta: np.ndarray, max_body_bytes: int, profiles: Ma
 
     async def get_face(req: Annotated[FaceRequest, Depends(face_query)]) -> Response:
         """The same face as POST, from query parameters, for polling and curl."""
-        # Served by FastAPI only for what serve_get_face passes on (invalid or unusually written queries).
+        # Served by FastAPI only for what answer_get_face passes on (invalid or unusually written queries).
         return Response(face_bytes(req), media_type="application/json")
 
-    async def serve_get_face(scope: Scope, receive: Receive, send: Send) -> None:
-        # The polling path as a plain ASGI callable, as serve_post_face: FastAPI's dependency solving of eight
-        # query parameters cost more than the face. The same bytes as get_face (tests/api/test_face_fast.py).
+    def answer_get_face(scope: Scope, body: bytes) -> bytes | None:
+        # FastAPI's dependency solving of eight query parameters cost more than the face. The same bytes as
+        # get_face (tests/api/test_face_fast.py).
         req = _plain_face_query(scope["query_string"])
-        if req is None:
-            await get_route.endpoint_app(scope, receive, send)
-        else:
-            await send_json(send, face_bytes(req))
+        return None if req is None else face_bytes(req)
 
-    get_route = AsgiRoute(
-        "/v1/face",
-        get_face,
-        asgi=serve_get_face,
-        methods=["GET"],
-        tags=["face"],
-        response_model=FaceResponse,
-        responses=ERRORS,
-        generate_unique_id_function=operation_id,
+    api.routes.append(
+        AsgiRoute(
+            "/v1/face",
+            get_face,
+            answer=answer_get_face,
+            pure=True,
+            methods=["GET"],
+            tags=["face"],
+            response_model=FaceResponse,
+            responses=ERRORS,
+            generate_unique_id_function=operation_id,
+        )
     )
-    api.routes.append(get_route)
 
     @api.post(
         "/v1/face.svg", response_class=Response, responses={**SVG, **ERRORS}, openapi_extra=body.json_body(FaceRequest)

@@ -27,6 +27,7 @@ __all__ = [
     "DisallowedOrigin",
     "DisallowedPreflight",
     "HostGuard",
+    "Plain",
     "allowed_hosts",
     "allowed_origins",
     "install",
@@ -192,20 +193,25 @@ class HostGuard:
             return True
         return False
 
+    def http_refusal(self, scope: Scope) -> AsymfaceError | None:
+        """Why an HTTP request is refused here, or None: it goes through."""
+        if self.hosts is not None:
+            for key, value in scope["headers"]:
+                if key == b"host":
+                    if value not in self.seen and not self.served(value):
+                        return DisallowedHost(value.decode("latin-1"))
+                    break
+            else:
+                return DisallowedHost(None)
+        if self.preflights and scope["method"] == "OPTIONS":
+            return self.preflight(scope["headers"])
+        return None
+
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         kind = scope["type"]
         error: AsymfaceError | None = None
         if kind == "http":
-            if self.hosts is not None:
-                for key, value in scope["headers"]:
-                    if key == b"host":
-                        if value not in self.seen and not self.served(value):
-                            error = DisallowedHost(value.decode("latin-1"))
-                        break
-                else:
-                    error = DisallowedHost(None)
-            if error is None and self.preflights and scope["method"] == "OPTIONS":
-                error = self.preflight(scope["headers"])
+            error = self.http_refusal(scope)
         elif kind == "websocket":
             host = origin = None
             for key, value in scope["headers"]:
@@ -251,6 +257,32 @@ class HostGuard:
                 await send({"type": "websocket.close", "code": 1008})
                 return
         await response(scope, receive, send)
+
+
+class Plain:
+    """Whether an HTTP request passes the HostGuard and CORS untouched but for `headers` (fast.FastPaths skips
+    them for those): a served Host, and no Origin header when CORS is on. Starlette's CORSMiddleware answers a
+    preflight itself and adds headers to the answer of a request with an Origin; to one without, it adds
+    `Vary: Origin`, which `headers` then holds, for the fast path to send as CORS would."""
+
+    __slots__ = ("cors", "guard", "headers")
+
+    def __init__(self, settings: Settings) -> None:
+        hosts, origins = allowed_hosts(settings), allowed_origins(settings)
+        self.guard = HostGuard(_unused, hosts, origins)
+        self.cors = origins is None or bool(origins)
+        self.headers: list[tuple[bytes, bytes]] = [(b"vary", b"Origin")] if self.cors else []
+
+    def __call__(self, scope: Scope) -> bool:
+        if self.cors:
+            for key, _ in scope["headers"]:
+                if key == b"origin":
+                    return False
+        return self.guard.http_refusal(scope) is None
+
+
+async def _unused(scope: Scope, receive: Receive, send: Send) -> None:  # pragma: no cover
+    raise AssertionError("Plain asks the guard, and never calls through it")
 
 
 def install(app: FastAPI, settings: Settings) -> None:
