@@ -1,5 +1,5 @@
-// The retry rule (Python's _retry.py) and the error mapping of answers that are not the service's,
-// driven through a scripted HttpMessageHandler: no sockets, so each answer is exactly the one named.
+// The retry rule (Python's _retry.py), the error mapping of answers that are not the service's and the query
+// strings sent, driven through a scripted HttpMessageHandler: no sockets, so each answer is exactly the one named.
 using System;
 using System.Collections.Generic;
 using System.Net;
@@ -157,6 +157,44 @@ namespace Asymface.Tests
                 StringAssert.StartsWith("cannot read the answer to " + call.Key.Split(' ')[0], error.Detail, call.Key);
                 StringAssert.Contains(call.Key.Split(' ')[1], error.Detail, call.Key);
             }
+        }
+
+        [Test]
+        public void QueryStringsLeaveOutTheServicesDefaults()
+        {
+            const string Missing = @"{""error"": ""unknown_avatar"", ""detail"": ""no such avatar""}";
+            var handler = new ScriptedHandler();
+            var client = With(handler);
+            var calls = new Func<Task>[]
+            {
+                () => client.FaceQueryAsync("sad"),
+                () => client.FaceQueryAsync(new[] { 0.1, -0.2, 0.3 }, "happy", interFace: 0.5, bias: -0.3, biasValenceWeight: 0.25,
+                    symmetricSource: SymmetricSource.Right, outputs: new[] { "arkit", "facs" }, speaking: true),
+                () => client.FaceSvgAsync(new FaceRequest("happy")),
+                () => client.FaceSvgAsync(new FaceRequest("happy"), mirror: true, size: 64),
+                () => client.KeywordsAsync(),
+                () => client.KeywordsAsync("s", 2),
+                () => client.Avatar("a b").GetAsync(),
+                () => client.Avatar("a b").GetAsync(at: 1.5, outputs: new[] { "arkit" }),
+                () => client.Avatars.ListAsync("p", "p-1", 10),
+            };
+            foreach (var call in calls)
+            {
+                handler.Then(404, Missing);
+                Assert.Throws<InvalidRequestException>(() => call().GetAwaiter().GetResult());
+            }
+            Assert.That(handler.Requests, Is.EqualTo(new[]
+            {
+                "GET /v1/face?left=sad",
+                "GET /v1/face?left=0.1%2C-0.2%2C0.3&right=happy&inter_face=0.5&bias=-0.3&bias_valence_weight=0.25&symmetric_source=right&outputs=arkit%2Cfacs&speaking=true",
+                "POST /v1/face.svg",
+                "POST /v1/face.svg?mirror=true&size=64",
+                "GET /v1/keywords",
+                "GET /v1/keywords?prefix=s&limit=2",
+                "GET /v1/avatars/a%20b",
+                "GET /v1/avatars/a%20b?at=1.5&outputs=arkit",
+                "GET /v1/avatars?prefix=p&after=p-1&limit=10",
+            }));
         }
 
         [Test]

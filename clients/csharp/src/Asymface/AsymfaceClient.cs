@@ -134,16 +134,15 @@ namespace Asymface
             bool speaking = false,
             CancellationToken cancellationToken = default(CancellationToken))
         {
-            var q = new List<KeyValuePair<string, string>> { Pair("left", left.ToQuery()) };
-            if (right != null) q.Add(Pair("right", right.ToQuery()));
-            if (interFace != 0.0) q.Add(Pair("inter_face", Num(interFace)));
-            if (bias != 0.0) q.Add(Pair("bias", Num(bias)));
-            if (biasValenceWeight.HasValue) q.Add(Pair("bias_valence_weight", Num(biasValenceWeight.Value)));
-            if (symmetricSource != SymmetricSource.Left) q.Add(Pair("symmetric_source", symmetricSource));
-            var names = outputs == null ? new string[0] : outputs.ToArray();
-            if (names.Length > 0) q.Add(Pair("outputs", string.Join(",", names)));
-            if (speaking) q.Add(Pair("speaking", "true"));
-            return SendJsonAsync<Face>(new Call("GET", "/v1/face" + Query(q), null), cancellationToken);
+            var q = new Query().Add("left", left.ToQuery());
+            if (right != null) q.Add("right", right.ToQuery());
+            if (interFace != 0.0) q.Add("inter_face", interFace);
+            if (bias != 0.0) q.Add("bias", bias);
+            if (biasValenceWeight.HasValue) q.Add("bias_valence_weight", biasValenceWeight.Value);
+            if (symmetricSource != SymmetricSource.Left) q.Add("symmetric_source", symmetricSource);
+            q.AddNames("outputs", outputs);
+            if (speaking) q.Add("speaking", "true");
+            return SendJsonAsync<Face>(new Call("GET", "/v1/face" + q, null), cancellationToken);
         }
 
         /// <summary>POST /v1/face.svg: the face of `request` drawn as an SVG document.</summary>
@@ -151,10 +150,10 @@ namespace Asymface
         /// (16..4096, null: the service's 256).</remarks>
         public async Task<string> FaceSvgAsync(FaceRequest request, bool mirror = false, int? size = null, CancellationToken cancellationToken = default(CancellationToken))
         {
-            var q = new List<KeyValuePair<string, string>>();
-            if (mirror) q.Add(Pair("mirror", "true"));
-            if (size.HasValue) q.Add(Pair("size", size.Value.ToString(CultureInfo.InvariantCulture)));
-            var call = new Call("POST", "/v1/face.svg" + Query(q), request.ToJson()) { Expect = "image/svg+xml" };
+            var q = new Query();
+            if (mirror) q.Add("mirror", "true");
+            if (size.HasValue) q.Add("size", size.Value);
+            var call = new Call("POST", "/v1/face.svg" + q, request.ToJson()) { Expect = "image/svg+xml" };
             return (await SendAsync(call, cancellationToken).ConfigureAwait(false)).Text;
         }
 
@@ -163,10 +162,10 @@ namespace Asymface
         /// <summary>GET /v1/keywords: keywords of the lexicon starting with `prefix`, alphabetical (limit null: the service's).</summary>
         public async Task<IList<Keyword>> KeywordsAsync(string prefix = "", int? limit = null, CancellationToken cancellationToken = default(CancellationToken))
         {
-            var q = new List<KeyValuePair<string, string>>();
-            if (!string.IsNullOrEmpty(prefix)) q.Add(Pair("prefix", prefix));
-            if (limit.HasValue) q.Add(Pair("limit", limit.Value.ToString(CultureInfo.InvariantCulture)));
-            var call = new Call("GET", "/v1/keywords" + Query(q), null) { Field = "keywords" };
+            var q = new Query();
+            if (!string.IsNullOrEmpty(prefix)) q.Add("prefix", prefix);
+            if (limit.HasValue) q.Add("limit", limit.Value);
+            var call = new Call("GET", "/v1/keywords" + q, null) { Field = "keywords" };
             return await SendJsonAsync<List<Keyword>>(call, cancellationToken).ConfigureAwait(false);
         }
 
@@ -280,8 +279,7 @@ namespace Asymface
             var body = new JObject { { "flow", Wire.Flow(flow) }, { "fps", fps } };
             if (start.HasValue) body["start"] = start.Value;
             if (end.HasValue) body["end"] = end.Value;
-            if (biasValenceWeight.HasValue) body["bias_valence_weight"] = biasValenceWeight.Value;
-            if (symmetricSource != SymmetricSource.Left) body["symmetric_source"] = symmetricSource;
+            Wire.Mapping(body, biasValenceWeight, symmetricSource);
             return body;
         }
 
@@ -529,22 +527,6 @@ namespace Asymface
             string reason = string.IsNullOrEmpty(root.Message) ? root.GetType().Name : root.Message;
             if (timedOut) return new TimedOutException("no answer to " + what + " within the timeout" + tries + ": " + reason, error);
             return new TransportException("transport_error", what + " failed" + tries + ": " + reason, error);
-        }
-
-        static KeyValuePair<string, string> Pair(string key, string value)
-        {
-            return new KeyValuePair<string, string>(key, value);
-        }
-
-        internal static string Num(double value)
-        {
-            return value.ToString("R", CultureInfo.InvariantCulture);
-        }
-
-        internal static string Query(IList<KeyValuePair<string, string>> pairs)
-        {
-            if (pairs.Count == 0) return "";
-            return "?" + string.Join("&", pairs.Select(p => Uri.EscapeDataString(p.Key) + "=" + Uri.EscapeDataString(p.Value)).ToArray());
         }
     }
 }

@@ -3,8 +3,6 @@
 // until a method is called. Writes are retried after a 503 as the Python client retries them.
 using System;
 using System.Collections.Generic;
-using System.Globalization;
-using System.Linq;
 using System.Text.RegularExpressions;
 using System.Threading;
 using System.Threading.Tasks;
@@ -81,8 +79,7 @@ namespace Asymface
         {
             var body = new JObject { { "flow", Wire.Flow(flow) }, { "transition_s", transitionS }, { "ease", ease } };
             if (loop.HasValue) body["loop"] = loop.Value;
-            if (biasValenceWeight.HasValue) body["bias_valence_weight"] = biasValenceWeight.Value;
-            if (symmetricSource != SymmetricSource.Left) body["symmetric_source"] = symmetricSource;
+            Wire.Mapping(body, biasValenceWeight, symmetricSource);
             return client.SendJsonAsync<AvatarFace>(new AsymfaceClient.Call("PUT", Path + "/flow", body), cancellationToken);
         }
 
@@ -90,11 +87,10 @@ namespace Asymface
         /// <remarks>`outputs` names rig targets ("arkit", "facs", ...) to add, scaled by the avatar's stored layering.</remarks>
         public Task<AvatarFace> GetAsync(double? at = null, IEnumerable<string> outputs = null, CancellationToken cancellationToken = default(CancellationToken))
         {
-            var q = new List<KeyValuePair<string, string>>();
-            if (at.HasValue) q.Add(new KeyValuePair<string, string>("at", AsymfaceClient.Num(at.Value)));
-            var names = outputs == null ? new string[0] : outputs.ToArray();
-            if (names.Length > 0) q.Add(new KeyValuePair<string, string>("outputs", string.Join(",", names)));
-            return client.SendJsonAsync<AvatarFace>(new AsymfaceClient.Call("GET", Path + AsymfaceClient.Query(q), null), cancellationToken);
+            var q = new Query();
+            if (at.HasValue) q.Add("at", at.Value);
+            q.AddNames("outputs", outputs);
+            return client.SendJsonAsync<AvatarFace>(new AsymfaceClient.Call("GET", Path + q, null), cancellationToken);
         }
 
         /// <summary>DELETE /v1/avatars/{id}: subscribers see the neutral face from then on.</summary>
@@ -121,11 +117,11 @@ namespace Asymface
         /// <remarks>`limit` is 1..1000 (null: the service's 100); the page's Next goes into `after` for the next one.</remarks>
         public Task<AvatarList> ListAsync(string prefix = "", string after = "", int? limit = null, CancellationToken cancellationToken = default(CancellationToken))
         {
-            var q = new List<KeyValuePair<string, string>>();
-            if (!string.IsNullOrEmpty(prefix)) q.Add(new KeyValuePair<string, string>("prefix", prefix));
-            if (!string.IsNullOrEmpty(after)) q.Add(new KeyValuePair<string, string>("after", after));
-            if (limit.HasValue) q.Add(new KeyValuePair<string, string>("limit", limit.Value.ToString(CultureInfo.InvariantCulture)));
-            return client.SendJsonAsync<AvatarList>(new AsymfaceClient.Call("GET", "/v1/avatars" + AsymfaceClient.Query(q), null), cancellationToken);
+            var q = new Query();
+            if (!string.IsNullOrEmpty(prefix)) q.Add("prefix", prefix);
+            if (!string.IsNullOrEmpty(after)) q.Add("after", after);
+            if (limit.HasValue) q.Add("limit", limit.Value);
+            return client.SendJsonAsync<AvatarList>(new AsymfaceClient.Call("GET", "/v1/avatars" + q, null), cancellationToken);
         }
 
         /// <summary>Every page of ListAsync, following Next: all live avatars with `prefix`, in id order.</summary>

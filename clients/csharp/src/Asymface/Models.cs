@@ -4,7 +4,6 @@
 // [-1, 1]; an FPA vector is 12 numbers, FPA1..FPA12. "Left" is the character's own left (FACS, ARKit).
 using System;
 using System.Collections.Generic;
-using System.Globalization;
 using System.Linq;
 using Newtonsoft.Json;
 using Newtonsoft.Json.Linq;
@@ -74,7 +73,7 @@ namespace Asymface
         public string ToQuery()
         {
             if (Keyword != null) return Keyword;
-            return string.Join(",", Vad.Select(x => x.ToString("R", CultureInfo.InvariantCulture)).ToArray());
+            return string.Join(",", Vad.Select(Wire.Num).ToArray());
         }
 
         public override string ToString()

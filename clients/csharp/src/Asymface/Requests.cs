@@ -1,8 +1,9 @@
 // Request bodies: FaceRequest (POST /v1/face, an element of POST /v1/faces) and AvatarTarget (PUT /v1/avatars,
-// the stream's `set`), built as Newtonsoft JObjects. Values equal to the service's defaults are left out, as the
-// Python client leaves them out (clients/python/src/asymface_client/_wire.py); no I/O here.
+// the stream's `set`), built as Newtonsoft JObjects, and query strings (Query). Values equal to the service's
+// defaults are left out, as the Python client leaves them out (clients/python/src/asymface_client/_wire.py); no I/O here.
 using System;
 using System.Collections.Generic;
+using System.Globalization;
 using System.Linq;
 using Newtonsoft.Json.Linq;
 
@@ -164,9 +165,21 @@ namespace Asymface
             if (bothEdits != null) body["both"] = JObject.FromObject(bothEdits);
             if (interFace != 0.0) body["inter_face"] = interFace;
             if (bias != 0.0) body["bias"] = bias;
+            Mapping(body, biasValenceWeight, symmetricSource);
+            return body;
+        }
+
+        /// <summary>Adds the mapping's two options to `body`, each only when it is not the service's default.</summary>
+        public static void Mapping(JObject body, double? biasValenceWeight, string symmetricSource)
+        {
             if (biasValenceWeight.HasValue) body["bias_valence_weight"] = biasValenceWeight.Value;
             if (symmetricSource != Asymface.SymmetricSource.Left) body["symmetric_source"] = symmetricSource;
-            return body;
+        }
+
+        /// <summary>A number as the service reads it back to the same double ("R", invariant culture).</summary>
+        public static string Num(double value)
+        {
+            return value.ToString("R", CultureInfo.InvariantCulture);
         }
 
         public static JArray OutputList(IEnumerable<Output> outputs)
@@ -187,6 +200,40 @@ namespace Asymface
             var text = flow as string;
             if (text != null) return JToken.Parse(text);
             return flow as JToken ?? JToken.FromObject(flow);
+        }
+    }
+
+    /// <summary>A query string, built pair by pair ("" with none, else "?k=v&amp;..."); each key and value escaped.</summary>
+    sealed class Query
+    {
+        readonly List<string> pairs = new List<string>();
+
+        public Query Add(string key, string value)
+        {
+            pairs.Add(Uri.EscapeDataString(key) + "=" + Uri.EscapeDataString(value));
+            return this;
+        }
+
+        public Query Add(string key, double value)
+        {
+            return Add(key, Wire.Num(value));
+        }
+
+        public Query Add(string key, int value)
+        {
+            return Add(key, value.ToString(CultureInfo.InvariantCulture));
+        }
+
+        /// <summary>Adds `names` comma-separated ("arkit,facs"), unless there are none.</summary>
+        public Query AddNames(string key, IEnumerable<string> names)
+        {
+            var list = names == null ? new string[0] : names.ToArray();
+            return list.Length == 0 ? this : Add(key, string.Join(",", list));
+        }
+
+        public override string ToString()
+        {
+            return pairs.Count == 0 ? "" : "?" + string.Join("&", pairs.ToArray());
         }
     }
 }
