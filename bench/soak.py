@@ -44,7 +44,6 @@ import random
 import re
 import select
 import shutil
-import signal
 import socket
 import statistics
 import subprocess
@@ -63,7 +62,10 @@ from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake
 
 from asymface.settings import Settings
-from stream import FPS, HOST, ROOT, client_runner, free_port, wait_port
+from stream import FPS, HOST, client_runner  # first: it puts the repository on sys.path, for tests.support
+
+# isort: split
+from tests.support import RedisServer, Service
 
 SLACK_MS = 50.0  # PASS when the attack's worst gap is at most the quiet window's plus this
 RSS_EVERY_S = 10.0
@@ -136,130 +138,52 @@ SHORT = Scale(
 # --- processes: the service and redis-server ---------------------------------------------------------------
 
 
-class Service:
-    """`asymface serve` from this working tree on a free port, its output in `log`; stop() always ends it."""
+class Server(Service):
+    """`asymface serve` from this working tree on a free port, on the service's defaults and `variables` only (the
+    environment's ASYMFACE_* variables are dropped), its output in `log`; stop() always ends it."""
 
-    def __init__(self, env: dict[str, str], logs: Path, number: int) -> None:
-        self.env = env
-        self.port = free_port()
-        shown = {k.removeprefix("ASYMFACE_"): "(keys)" if k == "ASYMFACE_API_KEYS" else v for k, v in env.items()}
+    start_timeout_s = START_TIMEOUT_S
+    inherit_variables = False
+
+    def __init__(self, variables: dict[str, str], logs: Path, number: int) -> None:
+        names = {k.removeprefix("ASYMFACE_").lower(): v for k, v in variables.items()}
+        super().__init__(logs, cli=True, port=None, **{"log_level": "info", **names})
+        self.variables = variables
+        shown = {k.removeprefix("ASYMFACE_"): "(keys)" if k == "ASYMFACE_API_KEYS" else v for k, v in variables.items()}
         settings = " ".join(f"{k}={v}" for k, v in shown.items())
         self.label = f"#{number} {settings or 'defaults'}"
         self.log = logs / f"server-{number}-{self.port}.log"
-        full_env = {k: v for k, v in os.environ.items() if not k.startswith("ASYMFACE_")}
-        full_env.update(
-            PYTHONPATH=str(ROOT / "service"),
-            ASYMFACE_HOST=HOST,
-            ASYMFACE_PORT=str(self.port),
-            ASYMFACE_LOG_LEVEL="info",
-            **env,
-        )
-        with open(self.log, "wb") as out:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "asymface", "serve"], env=full_env, stdout=out, stderr=subprocess.STDOUT
-            )
-        try:
-            self._wait_ready()
-        except BaseException:
-            self.stop()
-            raise
 
-    @property
-    def base(self) -> str:
-        return f"http://{HOST}:{self.port}"
-
-    @property
-    def ws_url(self) -> str:
-        return f"ws://{HOST}:{self.port}/v1/stream"
-
-    def _wait_ready(self) -> None:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"the server exited with {self.proc.returncode}:\n{self.tail()}")
-            with contextlib.suppress(httpx.HTTPError):
-                if httpx.get(self.base + "/readyz", timeout=2, trust_env=False).status_code == 200:
-                    return
-            time.sleep(0.1)
-        raise RuntimeError(f"the server was not ready after {START_TIMEOUT_S:g} s:\n{self.tail()}")
+    def ready(self) -> bool:
+        return self.answers("/readyz", timeout=2.0)
 
     def alive(self) -> bool:
         """Running and answering /healthz (a server shutting down still runs, but has closed its port)."""
-        if self.proc.poll() is not None:
-            return False
-        try:
-            return httpx.get(self.base + "/healthz", timeout=5, trust_env=False).status_code == 200
-        except httpx.HTTPError:
-            return False
+        proc = self.proc
+        return proc is not None and proc.poll() is None and self.answers("/healthz", timeout=5.0)
 
     def rss_kb(self) -> int | None:
+        """VmRSS in KiB, or None once the server has ended."""
         with contextlib.suppress(OSError):
-            for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
+            return self.rss_bytes() // 1024
         return None
 
     def log_size(self) -> int:
+        assert self.log is not None
         return self.log.stat().st_size
 
     def tracebacks_since(self, offset: int) -> int:
+        assert self.log is not None
         with open(self.log, "rb") as f:
             f.seek(offset)
             return sum(line.startswith(b"Traceback") for line in f)
-
-    def tail(self, lines: int = 30) -> str:
-        return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:  # uvicorn waits for open connections; a blocked one never ends
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-
-
-class Redis:
-    """redis-server on a fixed free port, with or without AOF in its own directory; kill() is kill -9."""
-
-    def __init__(self, binary: str, aof: bool, logs: Path) -> None:
-        self.port = free_port()
-        self.dir = logs / f"redis-{self.port}"
-        self.dir.mkdir()
-        self.argv = [binary, "--port", str(self.port), "--bind", HOST, "--save", ""]
-        self.argv += ["--appendonly", "yes" if aof else "no", "--dir", str(self.dir)]
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.start()
-
-    @property
-    def url(self) -> str:
-        return f"redis://{HOST}:{self.port}/0"
-
-    def start(self) -> None:
-        with open(self.dir / "redis.log", "ab") as out:
-            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT)
-        wait_port(self.port, START_TIMEOUT_S)
-
-    def kill(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGKILL)
-            self.proc.wait(timeout=10)
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.kill()
 
 
 class RssLog:
     """The current server's VmRSS every RSS_EVERY_S (and at each start and stop), by server, over the whole run."""
 
     def __init__(self) -> None:
-        self.service: Service | None = None
+        self.service: Server | None = None
         self.samples: dict[str, list[int]] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="rss", daemon=True)
@@ -319,7 +243,7 @@ class Probe:
         answer: dict[str, Any] = json.loads(line)
         return answer
 
-    def target(self, service: Service, key: str | None) -> None:
+    def target(self, service: Server, key: str | None) -> None:
         """Follow `service` (a restart the harness made, not a drop); returns once frames arrive."""
         answer = self.ask({"cmd": "target", "url": service.ws_url, "key": key})
         if not answer["ok"]:
@@ -438,9 +362,9 @@ async def probe_process() -> None:
 
 @dataclass
 class Context:
-    service: Service
+    service: Server
     scale: Scale
-    redis: Redis | None = None
+    redis: RedisServer | None = None
     prepared: dict[str, Any] = field(default_factory=dict)  # what the attack's `prepare` returned
 
 
@@ -500,7 +424,7 @@ def renders(at_once: int) -> Callable[[Context, float], Awaitable[dict[str, Any]
     async def run(ctx: Context, until: float) -> dict[str, Any]:
         body = render_body(ctx.scale.render_frames)
         results: list[dict[str, Any]] = []
-        async with http_client(ctx.service.base, RENDER_TIMEOUT_S, at_once) as http:
+        async with http_client(ctx.service.url, RENDER_TIMEOUT_S, at_once) as http:
             while True:  # rounds of `at_once` renders, back to back, until the window ends
                 results += await asyncio.gather(*(one_render(http, body) for _ in range(at_once)))
                 if time.monotonic() >= until:
@@ -613,7 +537,7 @@ async def nonreaders(ctx: Context, until: float) -> dict[str, Any]:
     rss: list[int] = []
     closed_at: list[float] = []
     try:
-        async with http_client(ctx.service.base) as http:
+        async with http_client(ctx.service.url) as http:
             before = (await readyz(http))["stream"]["connections"]
             rss.append(ctx.service.rss_kb() or 0)
             for k in range(n):
@@ -969,7 +893,7 @@ async def fuzz(ctx: Context, until: float) -> dict[str, Any]:
 
 async def put_probe(ctx: Context) -> dict[str, Any]:
     """The probe's avatar, written before the quiet window: what Redis keeps of it is read after the attack."""
-    async with http_client(ctx.service.base) as http:
+    async with http_client(ctx.service.url) as http:
         r = await http.put("/v1/avatars/probe", json={"left": {"keyword": "happy"}, "transition_s": 0})
         r.raise_for_status()
         return {"rev": r.json().get("rev")}
@@ -1008,7 +932,7 @@ def redis_kill(aof: bool) -> Callable[[Context, float], Awaitable[dict[str, Any]
                 await asyncio.sleep(0.25)
 
         started = time.monotonic()
-        async with http_client(ctx.service.base, timeout=5) as http:
+        async with http_client(ctx.service.url, timeout=5) as http:
             pollers = [asyncio.ensure_future(poll_ready(http)), asyncio.ensure_future(poll_put(http))]
             try:
                 await asyncio.sleep(1.0)
@@ -1123,22 +1047,23 @@ class Soak:
     def __init__(self, scale: Scale, logs: Path) -> None:
         self.scale = scale
         self.logs = logs
-        self.service: Service | None = None
-        self.redis: Redis | None = None
+        self.service: Server | None = None
+        self.redis: RedisServer | None = None
         self.probe: Probe | None = None
         self.rss = RssLog()
         self.servers = 0
 
-    def ensure(self, env: dict[str, str]) -> Service:
+    def ensure(self, env: dict[str, str]) -> Server:
         """The server with `env`, restarted only when its settings differ (or it died)."""
-        if self.service is not None and self.service.env == env and self.service.alive():
+        if self.service is not None and self.service.variables == env and self.service.alive():
             return self.service
         if self.service is not None:
             self.rss.sample()
             self.service.stop()
             self.service = None
         self.servers += 1
-        self.service = Service(env, self.logs, self.servers)
+        self.service = Server(env, self.logs, self.servers)
+        self.service.start()
         self.rss.service = self.service
         self.rss.sample()
         return self.service
@@ -1146,11 +1071,13 @@ class Soak:
     async def run_one(self, attack: Attack, window: float) -> Row:
         row = Row(attack.label, window=window)
         if attack.redis_aof is not None:
-            binary = shutil.which("redis-server")
-            if binary is None:
+            if shutil.which("redis-server") is None:
                 return Row(attack.label, verdict="SKIP", notes="redis-server is not on PATH")
             old = self.redis
-            self.redis = Redis(binary, attack.redis_aof, self.logs)
+            # Its own directory: an AOF run's files are that server's alone.
+            self.redis = RedisServer(Path(tempfile.mkdtemp(prefix="redis-", dir=self.logs)), aof=attack.redis_aof)
+            self.redis.start_timeout_s = START_TIMEOUT_S
+            self.redis.start()
             env = {**attack.env, "ASYMFACE_REDIS_URL": self.redis.url, "ASYMFACE_REDIS_PREFIX": "soak"}
             service = self.ensure(env)
             if old is not None:
@@ -1177,7 +1104,7 @@ class Soak:
         row.verdict = "PASS" if passed else "FAIL"
         row.notes = row.facts.pop("notes")
         if not service.alive():
-            code = service.proc.poll()
+            code = service.proc.poll() if service.proc is not None else None
             row.facts["server_down"] = True
             row.notes += "; SERVER DOWN after the attack" + (f" (exit {code})" if code is not None else "")
         return row

@@ -76,6 +76,9 @@ def _redis_answers(port: int) -> bool:
 class Process:
     """A child process with its output in `log`, stopped (terminate, then kill) by stop()."""
 
+    #: How long start() waits for the process to get ready before it fails.
+    start_timeout_s = START_TIMEOUT_S
+
     def __init__(self, argv: list[str], env: Mapping[str, str] | None = None, log: Path | None = None) -> None:
         self.argv = argv
         self.env = env
@@ -92,17 +95,34 @@ class Process:
             self.proc.terminate()
             try:
                 self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
+            except subprocess.TimeoutExpired:  # uvicorn waits for open connections; a blocked one never ends
                 self.proc.kill()
                 self.proc.wait(timeout=10)
         self.proc = None
         if self.log:
             self._out.close()  # type: ignore[union-attr]
 
+    def kill(self) -> None:
+        """End the process at once, as `kill -9` does (no shutdown of its own), then stop() as usual."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+        self.stop()
+
     @property
     def pid(self) -> int:
         assert self.proc is not None
         return self.proc.pid
+
+    def rss_bytes(self) -> int:
+        """Resident memory of the running process (VmRSS, from /proc); ProcessLookupError once it has ended."""
+        proc = self.proc
+        if proc is not None:
+            for line in Path(f"/proc/{proc.pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+        # Not started, stopped, or a zombie (exited, not yet reaped: its status has no VmRSS).
+        raise ProcessLookupError(f"{self.argv[0]} is not running")
 
     def output(self) -> str:
         return self.log.read_text(errors="replace")[-4000:] if self.log and self.log.exists() else ""
@@ -117,19 +137,22 @@ class Process:
             return ready()
 
         try:
-            wait_for(up, START_TIMEOUT_S, what, interval)
+            wait_for(up, self.start_timeout_s, what, interval)
         except AssertionError as exc:
             self.stop()
             raise AssertionError(f"{exc}\n{self.output()}") from None
 
 
 class RedisServer(Process):
-    """redis-server without persistence on a free port; restart() keeps the port (and loses the data)."""
+    """redis-server on a free port, its files in `tmp`: without persistence, or with an append-only file (`aof`).
 
-    def __init__(self, tmp: Path) -> None:
+    Started again after stop() or kill(), it keeps its port; without aof it has lost its data.
+    """
+
+    def __init__(self, tmp: Path, *, aof: bool = False) -> None:
         self.port = free_port()
         binary = require_program("redis-server")
-        argv = [binary, "--port", str(self.port), "--bind", HOST, "--save", "", "--appendonly", "no"]
+        argv = [binary, "--port", str(self.port), "--bind", HOST, "--save", "", "--appendonly", "yes" if aof else "no"]
         super().__init__([*argv, "--dir", str(tmp)], log=tmp / f"redis-{self.port}.log")
 
     @property
@@ -155,10 +178,15 @@ class Service(Process):
     ASYMFACE_ALLOWED_HOSTS), ready once /healthz answers.
     """
 
+    #: Whether the process gets this process's own ASYMFACE_* variables; None: with cli=True only. (A class
+    #: attribute, not a keyword: every keyword but cli and port is a variable.) bench/soak.py's server says False.
+    inherit_variables: bool | None = None
+
     def __init__(self, tmp: Path, *, cli: bool = False, port: int | None = None, **variables: str) -> None:
         self.port = port or free_port()
         self.cli = cli
-        env = dict(os.environ) if cli else {k: v for k, v in os.environ.items() if not k.startswith("ASYMFACE_")}
+        inherit = cli if self.inherit_variables is None else self.inherit_variables
+        env = dict(os.environ) if inherit else {k: v for k, v in os.environ.items() if not k.startswith("ASYMFACE_")}
         env["PYTHONPATH"] = str(ROOT / "service") + os.pathsep + env.get("PYTHONPATH", "")
         if cli:
             env.update({"ASYMFACE_HOST": HOST, "ASYMFACE_PORT": str(self.port), "ASYMFACE_LOG_LEVEL": "warning"})
@@ -177,21 +205,18 @@ class Service(Process):
     def ws_url(self) -> str:
         return f"ws://{HOST}:{self.port}/v1/stream"
 
-    def ready(self) -> bool:
+    def answers(self, path: str, timeout: float = 1.0) -> bool:
+        """Whether GET `path` answers 200 within `timeout` seconds (straight to the port, no proxy from the env)."""
         try:
-            return httpx.get(self.url + ("/healthz" if self.cli else "/readyz"), timeout=1.0).status_code == 200
+            return httpx.get(self.url + path, timeout=timeout, trust_env=False).status_code == 200
         except httpx.HTTPError:
             return False
 
+    def ready(self) -> bool:
+        return self.answers("/healthz" if self.cli else "/readyz")
+
     def start(self) -> None:
         self._start_until(self.ready, "the service")
-
-    def rss_bytes(self) -> int:
-        """Resident memory of the process, from /proc."""
-        for line in Path(f"/proc/{self.pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) * 1024
-        raise AssertionError("no VmRSS in /proc status")
 
     def __enter__(self) -> Service:
         self.start()
