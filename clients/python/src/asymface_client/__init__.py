@@ -18,7 +18,7 @@ Live avatars and their stream (websockets, the `stream` extra; numpy optional)::
 """
 
 from ._avatars import AsyncAvatar, AsyncAvatars, Avatar, Avatars
-from ._client import AsyncClient, Client
+from ._client import AsyncClient, Client, stream_url
 from ._errors import (
     AsymfaceError,
     InvalidRequest,
@@ -100,6 +100,7 @@ __all__ = [
     "UnknownKeyword",
     "UnknownTarget",
     "__version__",
+    "stream_url",
 ]
 
 # Reprs and tracebacks show `asymface_client.UnknownKeyword`, not the private module (httpx does the same).

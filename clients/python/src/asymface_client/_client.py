@@ -8,7 +8,7 @@ two classes have identical signatures by construction (a test compares them) and
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from types import TracebackType
@@ -21,9 +21,7 @@ from . import _calls
 from ._attempts import Answer, Attempts
 from ._avatars import AsyncAvatar, AsyncAvatars, Avatar, Avatars
 from ._methods import awaits, like, sends
-from ._models import (
-    Encoding,
-)
+from ._models import Encoding, Output
 from ._pool import DEFAULT_LIMITS, remember_missing_sniffio
 from ._protocol import StreamSession
 from ._retry import DEFAULT_RETRY, Retry
@@ -45,8 +43,11 @@ def _headers(extra: Mapping[str, str] | None, api_key: str | None) -> dict[str, 
     return {**headers, **(extra or {})}
 
 
-def _stream_url(base_url: str) -> str:
-    """ws:// or wss:// of /v1/stream under the base URL (its path kept, for a service behind a prefix)."""
+def stream_url(base_url: str) -> str:
+    """The WebSocket URL `stream()` connects to: ws:// or wss:// of /v1/stream under the http:// or https://
+    base URL, its path kept (a service behind a prefix): `stream_url("https://h/faces")` is
+    "wss://h/faces/v1/stream". ValueError for any other scheme."""
+    base_url = base_url.rstrip("/")
     if base_url.startswith("https://"):
         return "wss://" + base_url.removeprefix("https://") + "/v1/stream"
     if base_url.startswith("http://"):
@@ -77,6 +78,7 @@ def _stream(
     reconnect: bool = True,
     arrays: bool = True,
     retry: Retry = STREAM_RETRY,
+    outputs: Sequence[str | Output] = (),
 ) -> _Opening:
     """WebSocket /v1/stream: an iterator of `Frame`s of `avatars` at `fps` (1..120), connected lazily (an async
     iterator from an `AsyncClient`, asyncio only: websockets' asyncio client).
@@ -85,13 +87,22 @@ def _stream(
     frame holds only the avatars that moved. With `push` (the default) a write to a subscribed avatar
     arrives at once, in a frame between two ticks; False keeps frames on the tick grid. Faces are
     (2, 12) numpy arrays with numpy and `arrays`, else pairs of tuples. With `reconnect` a dropped
-    connection or a restarted service is reconnected with `retry`'s backoff and subscribed again.
-    Needs websockets (the `stream` extra).
+    connection or a restarted service is reconnected with `retry`'s backoff and subscribed again (each
+    wait logged as a warning of the "asymface_client" logger). With `outputs` (encoding "json" only) each
+    avatar of a frame also carries those rig targets, in `Frame.outputs`: "fpa" is the face after the
+    avatar's regions and speaking flag. Needs websockets (the `stream` extra).
     Use `with client.stream([...]) as frames: for frame in frames: ...`; `close()` stops it (with an
     `AsyncClient`: `async with`, `async for` and `aclose()`).
     """
     session = partial(
-        StreamSession, avatars, fps=fps, encoding=encoding, changes_only=changes_only, push=push, arrays=arrays
+        StreamSession,
+        avatars,
+        fps=fps,
+        encoding=encoding,
+        changes_only=changes_only,
+        push=push,
+        arrays=arrays,
+        outputs=outputs,
     )
     return _Opening(session, retry, reconnect)
 
@@ -105,7 +116,7 @@ def _opens(kind: type[S], build: Callable[P, _Opening]) -> Callable[Concatenate[
     def method(self: _Base, /, *args: P.args, **kwargs: P.kwargs) -> S:
         opening = build(*args, **kwargs)
         return kind(
-            _stream_url(self.base_url),
+            stream_url(self.base_url),
             opening.session(key=self._api_key),
             retry=opening.retry,
             reconnect=opening.reconnect,

@@ -93,10 +93,11 @@ def decode_binary(data: bytes, ids: Sequence[str], *, arrays: bool = True) -> Fr
 
 
 def decode_json(doc: Mapping[str, Any], *, arrays: bool = True, changes_only: bool = False) -> Frame:
-    """A JSON frame `{type: frame, seq, t, skipped, avatars: {id: {left: [12], right: [12]}}}`, parsed.
+    """A JSON frame `{type: frame, seq, t, skipped, avatars: {id: {left: [12], right: [12], outputs?}}}`, parsed.
 
     With numpy and `arrays`, each face is a (2, 12) float64 array; otherwise a pair of 12-tuples.
     `changes_only` says whether `avatars` holds only the avatars that moved (JSON frames carry no flag).
+    An avatar's `outputs` (the hello asked for some) are kept as they came, in `Frame.outputs`.
     """
     faces: Mapping[str, Any] = doc["avatars"]
     np = numpy() if arrays else None
@@ -115,4 +116,5 @@ def decode_json(doc: Mapping[str, Any], *, arrays: bool = True, changes_only: bo
         skipped=int(doc.get("skipped", 0)),
         avatars=avatars,
         changes_only=changes_only,
+        outputs={name: face["outputs"] for name, face in faces.items() if face.get("outputs") is not None},
     )

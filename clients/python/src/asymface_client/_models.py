@@ -6,7 +6,7 @@ A VAD is (valence, arousal, dominance), each in [-1, 1]; an FPA vector is 12 flo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:  # numpy is optional: frames are tuples without it
@@ -222,7 +222,8 @@ class Frame:
     has `arrays=True`, else a pair of tuples; `left, right = frame.avatars[id]` reads both. `seq`
     numbers the frames of one connection from 0 (it starts again after a reconnect); `skipped` counts
     the ticks dropped since the previous frame; with `changes_only`, `avatars` holds only the avatars
-    whose face moved since the previous frame.
+    whose face moved since the previous frame. `outputs` maps an avatar id to the targets the stream
+    asked for with `outputs` (JSON frames only), as the service sends them: `{"fpa": {"left": [...], ...}}`.
     """
 
     seq: int
@@ -230,6 +231,7 @@ class Frame:
     skipped: int
     avatars: dict[str, SidePair]
     changes_only: bool = False
+    outputs: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 #: A face in a frame: a (2, 12) array, rows left and right; or (left, right) tuples of 12 floats.

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 from ._errors import CODES, AsymfaceError, InvalidRequest, StreamClosed
 from ._frames import decode_binary, decode_json
-from ._models import Encoding, Frame
+from ._models import Encoding, Frame, Output
+from ._wire import output
 
 MAX_FPS = 120
 #: The avatar id pattern of the service ("self" is the session's private avatar, never subscribed).
@@ -60,13 +61,19 @@ class StreamSession:
         key: str | None = None,
         arrays: bool = True,
         push: bool = True,
+        outputs: Sequence[str | Output] = (),
     ) -> None:
         if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FPS:
             raise ValueError(f"fps must be an integer within [1, {MAX_FPS}], got {fps!r}")
         if encoding not in ("binary", "json"):
             raise ValueError(f"encoding must be 'binary' or 'json', got {encoding!r}")
+        if isinstance(outputs, str):
+            raise TypeError(f"outputs must be a list of targets, got the string {outputs!r}")
+        if outputs and encoding != "json":
+            raise ValueError("outputs need encoding 'json': a binary frame carries the faces only")
         self.fps = fps
         self.encoding: Encoding = encoding
+        self.outputs = tuple(outputs)
         self.changes_only = changes_only
         self.push = push
         self.arrays = arrays
@@ -84,6 +91,8 @@ class StreamSession:
 
     def _hello(self) -> str:
         doc: dict[str, Any] = {"type": "hello", "fps": self.fps, "encoding": self.encoding}
+        if self.outputs:
+            doc["outputs"] = [output(o) for o in self.outputs]  # each avatar of a frame then carries them
         if self.changes_only:
             doc["changes_only"] = True
         if not self.push:

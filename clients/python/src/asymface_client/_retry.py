@@ -39,7 +39,8 @@ class Retry:
         """Seconds to wait before retry number `attempt` (0-based)."""
         if retry_after is not None:
             return min(self.max_delay, max(0.0, retry_after))
-        return min(self.max_delay, self.backoff * 2.0**attempt) * random.uniform(0.5, 1.0)
+        # 2.0**1024 overflows a float; 2**64 times any backoff is far past any max_delay already.
+        return min(self.max_delay, self.backoff * 2.0 ** min(attempt, 64)) * random.uniform(0.5, 1.0)
 
 
 DEFAULT_RETRY = Retry()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import threading
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -29,6 +30,8 @@ if TYPE_CHECKING:
 #: How a stream reconnects by default: 10 attempts from 0.1 s doubling up to 2 s (about 6 to 13 s of
 #: waiting in all), enough to ride out a service restart; the count starts again once a connection is ready.
 STREAM_RETRY = Retry(count=10, backoff=0.1, max_delay=2.0)
+#: Each wait before a reconnect is a warning here, with what failed (urllib3 logs its retries the same way).
+log = logging.getLogger("asymface_client")
 #: Largest message accepted: a binary frame of 100,000 avatars is 10 MB, its JSON form about 55 MB.
 MAX_MESSAGE_BYTES = 64 * 1024 * 1024
 
@@ -135,6 +138,7 @@ class _Driver:
         except AsymfaceError:
             self._closed = True
             raise
+        log.warning("%s; reconnecting in %.1f s", error.detail, self._delay)
 
     def _lost(self, exc: Exception) -> None:
         """The connection closed: stop, raise, or set the delay before reconnecting."""
@@ -147,6 +151,7 @@ class _Driver:
             error = StreamClosed(code or 1006, reason, f"the stream {self._url} closed with code {code or 1006}")
             try:
                 self._delay = self._backoff.wait(error)
+                log.warning("%s; reconnecting in %.1f s", error.detail, self._delay)
                 return
             except AsymfaceError:
                 self._closed = True
