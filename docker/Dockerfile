@@ -1,7 +1,8 @@
 # syntax=docker/dockerfile:1
 # asymface: multi-stage build. The builder installs the pinned runtime lock (hash-checked; it holds the
-# redis and osc extras, so Redis hubs and `asymface vmc` work) into a venv; the final image copies only
-# that venv and runs as an unprivileged user.
+# redis and osc extras, so Redis hubs and `asymface vmc` work) into a venv, then the Python client (the osc
+# extra's: `asymface vmc` reads its stream) and the service from this repository; the final image copies
+# only that venv and runs as an unprivileged user.
 FROM python:3.11-slim-bookworm AS builder
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /src
@@ -9,8 +10,9 @@ RUN python -m venv /opt/asymface
 COPY requirements/runtime.lock requirements/runtime.lock
 RUN /opt/asymface/bin/pip install --no-deps --require-hashes -r requirements/runtime.lock
 COPY pyproject.toml README.md LICENSE ./
+COPY clients/python clients/python
 COPY service service
-RUN /opt/asymface/bin/pip install --no-deps ".[redis,osc]"
+RUN /opt/asymface/bin/pip install --no-deps ./clients/python ".[redis,osc]"
 
 FROM python:3.11-slim-bookworm
 LABEL org.opencontainers.image.title="asymface" \

@@ -32,6 +32,8 @@ SERVICE = tomllib.loads((ROOT / "pyproject.toml").read_text())
 CLIENT = tomllib.loads((ROOT / "clients" / "python" / "pyproject.toml").read_text())
 VERSION = SERVICE["project"]["version"]
 MAKEFILE = (ROOT / "Makefile").read_text()
+#: Packages built from this repository: the locks pin their dependencies, never them (pyproject's [tool.uv]).
+LOCAL = {canonicalize_name(CLIENT["project"]["name"]): CLIENT["project"]["version"]}
 LICENSE = (ROOT / "LICENSE").read_text()
 
 
@@ -116,7 +118,8 @@ def lock_environment() -> dict[str, str]:
 def closure(roots: list[str], pins: dict[NormalizedName, tuple[str, frozenset[str]]]) -> set[NormalizedName]:
     """Every package `roots` need in the lock's environment, walked through the installed metadata.
 
-    Each requirement on the way must be pinned, at a version its range allows (pyproject's ranges first).
+    Each requirement on the way must be pinned, at a version its range allows (pyproject's ranges first); a
+    LOCAL package is not pinned but installed from the repository, and its own requirements are walked.
     """
     env = lock_environment()
     installed = {canonicalize_name(d.metadata["Name"]): d for d in distributions()}
@@ -128,13 +131,16 @@ def closure(roots: list[str], pins: dict[NormalizedName, tuple[str, frozenset[st
         if req.marker is not None and not req.marker.evaluate({**env, "extra": extra}):
             continue
         name = canonicalize_name(req.name)
-        assert name in pins, f"{req} (needed by {parent}) has no pin: run `make lock`"
-        assert req.specifier.contains(pins[name][0], prereleases=True), (
-            f"{name}=={pins[name][0]} breaks {req} ({parent})"
-        )
-        needed.add(name)
+        if name in LOCAL:
+            assert name not in pins, f"{name} is built from this repository: the locks must not pin it"
+            version = LOCAL[name]
+        else:
+            assert name in pins, f"{req} (needed by {parent}) has no pin: run `make lock`"
+            version = pins[name][0]
+            needed.add(name)
+        assert req.specifier.contains(version, prereleases=True), f"{name}=={version} breaks {req} ({parent})"
         here = installed.get(name)
-        assert here is not None and Version(here.version) == Version(pins[name][0]), (
+        assert here is not None and Version(here.version) == Version(version), (
             f"{name}: run `make`, the venv is not the lock"
         )
         for wanted in {"", *req.extras}:
@@ -201,6 +207,12 @@ def test_service_wheel_carries_the_js_client_license_and_extras(tmp_path) -> Non
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(ROOT / name, source / name)
     shutil.copytree(ROOT / "service", source / "service", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    shutil.copytree(  # the image installs the client too (the osc extra's)
+        ROOT / "clients" / "python",
+        source / "clients" / "python",
+        symlinks=True,
+        ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"),
+    )
     for copied in re.findall(r"^COPY (?!--from)(.+) \S+$", (ROOT / "docker" / "Dockerfile").read_text(), re.M):
         assert all((source / part).exists() for part in copied.split() if not part.startswith("requirements/"))
 
@@ -214,8 +226,12 @@ def test_service_wheel_carries_the_js_client_license_and_extras(tmp_path) -> Non
     )
     assert sorted(meta["Provides-Extra"]) == ["osc", "redis"]
     assert meta["Classifier"] == SERVICE["project"]["classifiers"]
-    optional = [r for r in meta["Requires-Dist"] if Requirement(r).name in ("redis", "python-osc")]
-    assert sorted(optional) == ['python-osc>=1.8; extra == "osc"', 'redis>=5; extra == "redis"']
+    optional = [r for r in meta["Requires-Dist"] if Requirement(r).name in ("redis", "python-osc", "asymface-client")]
+    assert sorted(optional) == [
+        'asymface-client[stream]>=0.1; extra == "osc"',
+        'python-osc>=1.8; extra == "osc"',
+        'redis>=5; extra == "redis"',
+    ]
 
 
 def test_client_wheel_carries_the_license_and_version(tmp_path) -> None:
