@@ -1,6 +1,6 @@
 """Tests of vmc.py: the pure VMC message builder, and `asymface vmc` end to end against a real uvicorn and a
 real OSC UDP server (python-osc) that applies what it receives as EVMC4U, the protocol's reference Marionette,
-does: through a server restart, Ctrl-C, a never-set avatar and a missing python-osc."""
+does: through a server restart, Ctrl-C, a never-set avatar, a missing python-osc and a missing Python client."""
 
 from __future__ import annotations
 
@@ -43,6 +43,7 @@ from asymface.vmc import (
     BONE_POS,
     DEFAULT_PORT,
     MARIONETTE_PORT,
+    NO_CLIENT,
     NO_OSC,
     OK,
     TIME,
@@ -57,6 +58,8 @@ from asymface.vmc import (
     stream_url,
     vmc_messages,
 )
+from asymface_client import Frame
+from asymface_client._protocol import StreamSession
 
 from .support import free_port, serve
 
@@ -205,20 +208,34 @@ def _type_tags(dgram: bytes) -> list[str]:
     return list(tags[1 : tags.index(b"\x00")].decode())
 
 
+def received(message: str | bytes, subscribed: list[str]) -> Frame | None:
+    """What the client's stream (the bridge's) makes of one message on a connection subscribed to `subscribed`."""
+    session = StreamSession(subscribed, encoding="json", outputs=["fpa"])
+    session.receive(orjson.dumps({"type": "subscribed", "avatars": subscribed}).decode())
+    return session.receive(message)
+
+
+def frame_of(message: str | bytes, subscribed: list[str]) -> Frame:
+    frame = received(message, subscribed)
+    assert frame is not None
+    return frame
+
+
 def test_frame_face_reads_json_outputs_first_and_binary_record_zero() -> None:
     face = face_of()
     doc = orjson.loads(encode_json(3, 1.0, ["a", "b"], np.stack([np.zeros((2, 12)), face])))
-    assert frame_face(orjson.dumps(doc).decode(), "b") == pytest.approx(face)
-    assert frame_face(orjson.dumps(doc).decode(), "c") is None
+    assert frame_face(frame_of(orjson.dumps(doc).decode(), ["a", "b"]), "b") == pytest.approx(face)
+    assert frame_face(frame_of(orjson.dumps(doc).decode(), ["a", "b"]), "c") is None
     doc["avatars"]["b"]["outputs"] = {"fpa": {"left": [0.5] * 12, "right": [0.25] * 12}}
-    layered = frame_face(orjson.dumps(doc).decode(), "b")
+    layered = frame_face(frame_of(orjson.dumps(doc).decode(), ["a", "b"]), "b")
     assert layered is not None and layered[0, 0] == 0.5 and layered[1, 0] == 0.25
-    assert frame_face('{"type": "pong", "t": 1, "frames": 0, "skipped": 0}', "b") is None
+    assert received('{"type": "pong", "t": 1, "frames": 0, "skipped": 0}', ["b"]) is None
     binary = encode_binary(0, 1.0, np.array([0]), face[None])
-    got = frame_face(binary, "anything")
+    got = frame_face(frame_of(binary, ["anything"]), "anything")
     assert got is not None and got.dtype == np.float64
     np.testing.assert_allclose(got, face, atol=1e-6)
-    assert frame_face(encode_binary(0, 1.0, np.array([1]), face[None]), "x") is None
+    # A frame whose one record is another avatar's (index 1 of the service's list) has no face for x.
+    assert frame_face(frame_of(encode_binary(0, 1.0, np.array([1]), face[None]), ["x", "y"]), "x") is None
 
 
 @pytest.mark.parametrize(
@@ -587,6 +604,18 @@ def test_without_python_osc_asymface_vmc_exits_2_with_the_install_line() -> None
     assert done.returncode == 2, done.stderr
     assert done.stderr.splitlines() == [f"asymface: {NO_OSC}"]
     assert "pip install 'asymface[osc]'" in NO_OSC
+
+
+def test_without_the_python_client_asymface_vmc_exits_2_with_the_install_line() -> None:
+    code = (
+        "import sys; sys.modules['asymface_client'] = None\n"
+        "from asymface.cli import main\n"
+        "raise SystemExit(main(['vmc', '--avatar', 'a', '--names', 'arkit', '--url', 'http://127.0.0.1:9']))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.splitlines() == [f"asymface: {NO_CLIENT}"]
+    assert "pip install 'asymface[osc]'" in NO_CLIENT
 
 
 @pytest.mark.e2e

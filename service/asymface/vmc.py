@@ -1,8 +1,9 @@
 """The VMC protocol bridge: a live avatar's stream frames sent as VMC (OSC over UDP) to a VMC Marionette.
 
-`vmc_messages` is pure (one face -> OSC messages) and `bridge` is the thin async driver around it: websockets
-in, python-osc's UDP client out. python-osc is imported only to send, so the builder works without it. This
-module is a client of the service; nothing in the service imports it.
+`vmc_messages` is pure (one face -> OSC messages) and `bridge` is the thin async driver around it: the Python
+client's stream in (asymface_client: its URL, hello, subscription, reconnects and frame decoding), python-osc's
+UDP client out. Both are imported only to run, so the builder works without them. This module is a client of
+the service; nothing in the service imports it.
 
 Readings made here (docs/vmc.md gives each one's source in the VMC specification and EVMC4U, its reference
 receiver):
@@ -32,35 +33,37 @@ receiver):
   left out, so that the receiver's own blink, lip-sync and gaze layers keep them (the layering contract).
 - With encoding json the bridge asks the stream for the "fpa" output, which is the face after the avatar's
   stored region weights and speaking flag, so those apply. A binary frame carries the face only: with
-  encoding binary the avatar's layering does not apply.
+  encoding binary the avatar's layering does not apply (the client names its records by the service's
+  subscribed list, which is the one avatar).
 - An avatar nobody has set streams the neutral face: after each connection the bridge asks
   GET /v1/avatars/{id}, and a 404 logs one warning for that id (once per run).
-- The WebSocket reconnects with a backoff (FIRST_BACKOFF_S doubling up to MAX_BACKOFF_S, reset by the next
-  frame). A refused key (close 1008), a 4xx on the upgrade or a bad URL ends the bridge: retrying cannot fix
-  those.
+- The WebSocket reconnects for as long as the bridge runs, with the client's backoff (its `Retry`: FIRST_BACKOFF_S
+  doubling up to MAX_BACKOFF_S, each wait times a random factor in [0.5, 1], back to the first once a
+  connection is ready, the service's answer to hello just before the first frame). A refused key (close 1008,
+  or another close the client takes as final), a 4xx on the upgrade or a bad URL ends the bridge: retrying
+  cannot fix those.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
+import sys
 import time
-import urllib.error
-import urllib.request
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
-from urllib.parse import quote
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import orjson
-from websockets.asyncio.client import connect
-from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus, InvalidURI
 
 from .core.errors import AsymfaceError, InvalidParameter
 from .core.retarget import ARKIT_BLENDSHAPES, VRM0_NAMES, Profile, builtin_profiles, retarget
-from .stream import check_avatar_id, decode_binary
+from .stream import check_avatar_id
+
+if TYPE_CHECKING:
+    from asymface_client import AsyncStream, Frame
 
 __all__ = [
     "BLEND_APPLY",
@@ -71,6 +74,7 @@ __all__ = [
     "MARIONETTE_PORT",
     "NAME_CASES",
     "NAMINGS",
+    "NO_CLIENT",
     "NO_OSC",
     "OK",
     "PERFORMER_PORT",
@@ -108,12 +112,19 @@ DEFAULT_PORT = MARIONETTE_PORT
 NAMINGS = ("arkit", "vrm0", "vrm1")
 #: The case each naming is sent in by default; only arkit has a choice (vrm0 and vrm1 have one spelling each).
 NAME_CASES: Mapping[str, str] = {"arkit": "pascal"}
+#: The client's reconnect backoff, as the bridge sets it (the client's own stops after 10 attempts; this never).
 FIRST_BACKOFF_S = 0.1
 MAX_BACKOFF_S = 5.0
-#: Close codes after which reconnecting cannot help: a refused key (1008), a message the server cannot take.
-FATAL_CLOSE_CODES = frozenset({1003, 1008, 1009})
+#: Statuses of the WebSocket upgrade that the bridge tries again after: any but a 4xx (a wrong URL or key).
+RETRIED_STATUSES = frozenset(range(100, 400)) | frozenset(range(500, 600))
+#: Seconds allowed for each WebSocket handshake.
+OPEN_TIMEOUT_S = 5.0
 #: The one line `asymface vmc` prints (exit 2) when python-osc is not installed.
 NO_OSC = "asymface vmc sends OSC with python-osc, which is not installed: pip install 'asymface[osc]'"
+#: The one line `asymface vmc` prints (exit 2) when the Python client, whose stream it reads, is not installed.
+NO_CLIENT = (
+    "asymface vmc streams with the Python client asymface-client, which is not installed: pip install 'asymface[osc]'"
+)
 #: Seconds the bridge waits for GET /v1/avatars/{id} before it gives up asking (the stream goes on regardless).
 CHECK_TIMEOUT_S = 2.0
 
@@ -210,24 +221,19 @@ def bundle(messages: Sequence[Message]) -> Any:
     return builder.build()
 
 
-def frame_face(message: str | bytes, avatar: str) -> np.ndarray | None:
-    """The (2, 12) float64 face of `avatar` in a stream message, or None when the message is not its frame.
+def frame_face(frame: Frame, avatar: str) -> np.ndarray | None:
+    """The (2, 12) float64 face of `avatar` in a frame of the client's stream, or None when the frame lacks it.
 
-    A JSON frame gives the avatar's "fpa" output when it has one (the face after its layering), else its FPAs;
-    a binary frame gives record 0 (the bridge subscribes to the one avatar).
+    The avatar's "fpa" output when the frame has one (a JSON frame: the face after its layering), else its FPAs
+    (a binary frame's float32, widened).
     """
-    if isinstance(message, bytes):
-        frame = decode_binary(message)
-        hit = np.flatnonzero(frame.index == 0)
-        return frame.fpa[int(hit[0])].astype(np.float64) if hit.size else None
-    doc = orjson.loads(message)
-    if doc.get("type") != "frame":
+    face = frame.avatars.get(avatar)
+    if face is None:
         return None
-    entry = doc["avatars"].get(avatar)
-    if entry is None:
-        return None
-    face = (entry.get("outputs") or {}).get("fpa", entry)
-    return np.array([face["left"], face["right"]], dtype=np.float64)
+    layered = frame.outputs.get(avatar, {}).get("fpa")
+    if layered is not None:
+        return np.array([layered["left"], layered["right"]], dtype=np.float64)
+    return np.asarray(face, dtype=np.float64)
 
 
 def parse_destination(text: str) -> tuple[str, int]:
@@ -251,24 +257,31 @@ def parse_position(text: str) -> tuple[float, float, float]:
     return values[0], values[1], values[2]
 
 
-#: URL scheme -> (the HTTP scheme, the WebSocket scheme) of the same service.
-_SCHEMES = {
-    "http://": ("http://", "ws://"),
-    "https://": ("https://", "wss://"),
-    "ws://": ("http://", "ws://"),
-    "wss://": ("https://", "wss://"),
-}
+#: URL scheme -> the HTTP scheme of the same service (--url may name the stream itself, ws:// or wss://).
+_HTTP_SCHEMES = {"http://": "http://", "https://": "https://", "ws://": "http://", "wss://": "https://"}
+#: The stream's path, which --url may end with; the client adds it back (asymface_client.stream_url).
 _STREAM_PATH = "/v1/stream"
+
+
+def _client() -> None:
+    """Check that asymface_client, whose stream the bridge reads, can be imported; BridgeError if not."""
+    try:
+        import asymface_client  # noqa: F401  (the callers import the names they use)
+    except ImportError:
+        raise BridgeError(NO_CLIENT) from None
 
 
 def service_urls(url: str) -> tuple[str, str]:
     """(HTTP base, WebSocket URL of /v1/stream) of the service at `url`: http(s):// or ws(s)://, its path kept
-    (a service behind a prefix), with or without /v1/stream at the end."""
+    (a service behind a prefix), with or without /v1/stream at the end. The WebSocket URL is the client's."""
     base = url.rstrip("/")
-    for prefix, (http, ws) in _SCHEMES.items():
+    for prefix, http in _HTTP_SCHEMES.items():
         if base.startswith(prefix):
-            rest = base[len(prefix) :].removesuffix(_STREAM_PATH)
-            return http + rest, ws + rest + _STREAM_PATH
+            base = http + base[len(prefix) :].removesuffix(_STREAM_PATH)
+            _client()
+            from asymface_client import stream_url as client_stream_url
+
+            return base, client_stream_url(base)
     raise InvalidParameter("--url", url, "must start with http://, https://, ws:// or wss://")
 
 
@@ -277,21 +290,22 @@ def stream_url(url: str) -> str:
     return service_urls(url)[1]
 
 
-def _headers(api_key: str | None) -> dict[str, str]:
-    return {"Authorization": f"Bearer {api_key}"} if api_key else {}
-
-
 def avatar_known(base: str, avatar: str, api_key: str | None = None, timeout: float = CHECK_TIMEOUT_S) -> bool | None:
     """Whether GET {base}/v1/avatars/{avatar} finds the avatar: True (200), False (404), None (cannot tell)."""
-    request = urllib.request.Request(f"{base}/v1/avatars/{quote(avatar)}", headers=_headers(api_key))
+    _client()
+    import httpx
+
+    from asymface_client import AsymfaceError as ClientError
+    from asymface_client import Client, Retry
+
     try:
-        with urllib.request.urlopen(request, timeout=timeout):
-            return True
-    except urllib.error.HTTPError as exc:
-        exc.close()
-        return False if exc.code == 404 else None
-    except (OSError, ValueError):  # refused, timed out, a URL urllib cannot open
+        with Client(base, api_key=api_key, timeout=timeout, retry=Retry(count=0)) as client:
+            client.avatar(avatar).get()
+    except ClientError as exc:  # 404, another refusal (401: no key), or no answer at all (status None)
+        return False if exc.status == 404 else None
+    except httpx.InvalidURL:  # a base no HTTP client can open
         return None
+    return True
 
 
 @dataclass(frozen=True)
@@ -306,20 +320,9 @@ class Bridge:
     fps: int = 60
     api_key: str | None = None
     seconds: float | None = None
-    encoding: str = "json"
+    encoding: Literal["json", "binary"] = "json"
     case: str | None = None
     head_position: tuple[float, float, float] | None = None
-
-
-def _fatal(exc: Exception) -> str | None:
-    """Why `exc` ends the bridge, or None when a reconnect may help."""
-    if isinstance(exc, InvalidURI):
-        return f"not a WebSocket URL: {exc}"
-    if isinstance(exc, InvalidStatus) and 400 <= exc.response.status_code < 500:
-        return f"the server refused the stream with HTTP {exc.response.status_code}"
-    if isinstance(exc, ConnectionClosed) and exc.rcvd is not None and exc.rcvd.code in FATAL_CLOSE_CODES:
-        return f"the server closed the stream ({exc.rcvd.code} {exc.rcvd.reason})"
-    return None
 
 
 def _udp(host: str, port: int) -> Callable[[list[Message]], None]:
@@ -355,6 +358,29 @@ def _announce(config: Bridge) -> None:
         )
 
 
+async def _next(stream: AsyncStream) -> Frame | None:
+    """The stream's next frame, or None after an error message (logged: the session goes on).
+
+    BridgeError when the client gives the stream up: a final close, a 4xx on the upgrade, a bad URL.
+    """
+    from asymface_client import AsymfaceError as ClientError
+    from asymface_client import InvalidRequest, StreamClosed
+
+    try:
+        return await anext(stream)
+    except StopAsyncIteration:  # a normal close: the service ends only a stream with nothing subscribed
+        raise BridgeError("the server ended the stream") from None
+    except StreamClosed as exc:
+        raise BridgeError(f"the server closed the stream ({exc.close_code} {exc.reason})") from None
+    except InvalidRequest as exc:
+        if exc.status is None:  # the service's error message; it keeps the session
+            log.warning("the stream answered %s: %s", exc.code, exc.detail)
+            return None
+        raise BridgeError(f"the server refused the stream with HTTP {exc.status}") from None
+    except ClientError as exc:  # a URL the WebSocket client cannot open, a message the client cannot read
+        raise BridgeError(str(exc)) from None
+
+
 async def bridge(config: Bridge, send: Callable[[list[Message]], None] | None = None) -> int:
     """Stream `config.avatar` and send each frame's VMC messages until `config.seconds` pass (or forever).
 
@@ -369,28 +395,39 @@ async def bridge(config: Bridge, send: Callable[[list[Message]], None] | None = 
         vmc_messages(np.zeros((2, 12)), config.names, profiles, case=config.case, head_position=config.head_position)
     except InvalidParameter as exc:
         raise InvalidParameter(f"--{exc.field}", exc.value, exc.reason) from None
-    base, url = service_urls(config.url)
+    base, _ = service_urls(config.url)
+    import httpx
+
+    from asymface_client import AsyncClient, Retry
+
     if send is None:
         send = _udp(config.host, config.port)
+    try:  # the client that opens the stream, made now so that a bad --url ends the bridge before it starts
+        service = AsyncClient(base, api_key=config.api_key, timeout=OPEN_TIMEOUT_S)
+    except httpx.InvalidURL as exc:
+        raise BridgeError(f"not a WebSocket URL: {exc}") from None
     _announce(config)
 
-    hello: dict[str, Any] = {"type": "hello", "fps": config.fps, "encoding": config.encoding}
-    if config.encoding == "json":
-        hello["outputs"] = ["fpa"]  # the face after the avatar's regions and speaking
-    headers = _headers(config.api_key) or None
+    # Forever, from FIRST_BACKOFF_S doubling up to MAX_BACKOFF_S; the client decides which failures are final.
+    reconnect = Retry(count=sys.maxsize, backoff=FIRST_BACKOFF_S, max_delay=MAX_BACKOFF_S, statuses=RETRIED_STATUSES)
+    outputs = ["fpa"] if config.encoding == "json" else []  # the face after the avatar's regions and speaking
     warned: set[str] = set()  # the ids already reported as never set
     start = time.monotonic()
     frames = 0
-    delay = FIRST_BACKOFF_S
+    connections = 0  # the stream's connections seen so far: a new one is announced and checks the avatar
     try:
-        async with asyncio.timeout(config.seconds):
-            while True:
-                why = "the server closed the stream"
-                try:
-                    async with connect(url, additional_headers=headers, compression=None, open_timeout=5) as ws:
-                        log.info("streaming %s from %s to %s:%d", config.avatar, url, config.host, config.port)
-                        await ws.send(orjson.dumps(hello).decode())
-                        await ws.send(orjson.dumps({"type": "subscribe", "avatars": [config.avatar]}).decode())
+        async with asyncio.timeout(config.seconds), service:
+            stream = service.stream(
+                [config.avatar], fps=config.fps, encoding=config.encoding, outputs=outputs, retry=reconnect
+            )
+            async with contextlib.aclosing(stream):
+                while True:
+                    frame = await _next(stream)
+                    if frame is None:
+                        continue
+                    if stream.connections != connections:
+                        connections = stream.connections
+                        log.info("streaming %s from %s to %s:%d", config.avatar, stream.url, config.host, config.port)
                         if config.avatar not in warned:
                             known = await asyncio.to_thread(avatar_known, base, config.avatar, config.api_key)
                             if known is False:
@@ -401,37 +438,17 @@ async def bridge(config: Bridge, send: Callable[[list[Message]], None] | None = 
                                     config.avatar,
                                     config.avatar,
                                 )
-                        async for message in ws:
-                            face = frame_face(message, config.avatar)
-                            if face is None:
-                                _note(message)
-                                continue
-                            body = vmc_messages(
-                                face, config.names, profiles, case=config.case, head_position=config.head_position
-                            )
-                            send(status_messages(time.monotonic() - start) + body)
-                            frames += 1
-                            delay = FIRST_BACKOFF_S
-                except (OSError, TimeoutError, InvalidHandshake, ConnectionClosed) as exc:
-                    fatal = _fatal(exc)
-                    if fatal is not None:
-                        raise BridgeError(fatal) from None
-                    why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-                log.warning("stream lost (%s); reconnecting in %.1f s", why, delay)
-                await asyncio.sleep(delay)
-                delay = min(2 * delay, MAX_BACKOFF_S)
+                    face = frame_face(frame, config.avatar)
+                    if face is None:
+                        continue
+                    body = vmc_messages(
+                        face, config.names, profiles, case=config.case, head_position=config.head_position
+                    )
+                    send(status_messages(time.monotonic() - start) + body)
+                    frames += 1
     except TimeoutError:
         pass  # config.seconds passed
     return frames
-
-
-def _note(message: str | bytes) -> None:
-    """Log what a non-frame message tells: errors as warnings (the session goes on)."""
-    if isinstance(message, bytes):
-        return
-    doc = orjson.loads(message)
-    if doc.get("type") == "error":
-        log.warning("the stream answered %s: %s", doc.get("error"), doc.get("detail"))
 
 
 def run(config: Bridge) -> int:
