@@ -1,4 +1,4 @@
-// The live service the tests run against, and the Python client's frame decoder to compare with.
+// The live service the tests run against, and scripts run with the Python client (its frame decoder, to compare with).
 // ASYMFACE_URL names a running service (the pytest wrapper starts one); without it the fixture starts
 // `python -m asymface serve` itself (ASYMFACE_PYTHON, default the repo's .venv). Tests that restart a service
 // or need API keys start their own Server on a free 127.0.0.1 port and stop it.
@@ -161,15 +161,55 @@ namespace Asymface.Tests
         }
     }
 
+    /// <summary>Python scripts run with LiveServer.Python and the Python client's source (clients/python/src).</summary>
+    public static class PythonClient
+    {
+        /// <summary>Runs `script` with sys.argv[1] the client's source directory and `args` after it; its standard
+        /// output, or an exception that names `what` and holds its standard error.</summary>
+        public static string Run(string what, string script, params string[] args)
+        {
+            var file = Path.GetTempFileName();
+            try
+            {
+                File.WriteAllText(file, script);
+                var src = Path.Combine(LiveServer.Repo, "clients", "python", "src");
+                var words = new[] { file, src }.Concat(args).Select(Quote).ToArray();
+                var info = new ProcessStartInfo(LiveServer.Python, string.Join(" ", words))
+                {
+                    UseShellExecute = false,
+                    RedirectStandardOutput = true,
+                    RedirectStandardError = true,
+                };
+                using (var p = Process.Start(info))
+                {
+                    var output = p.StandardOutput.ReadToEnd();
+                    var error = p.StandardError.ReadToEnd();
+                    if (!p.WaitForExit(30000)) throw new TimeoutException(what + " did not finish");
+                    if (p.ExitCode != 0) throw new InvalidOperationException(what + " failed:\n" + error);
+                    return output;
+                }
+            }
+            finally
+            {
+                File.Delete(file);
+            }
+        }
+
+        static string Quote(string s)
+        {
+            return "'" + s.Replace("'", "'\\''") + "'";
+        }
+    }
+
     /// <summary>The Python client's decoder (asymface_client._frames.decode_binary) run on the same bytes.</summary>
     public static class PythonDecoder
     {
         const string Script = @"
 import json, struct, sys
-sys.path.insert(0, sys.argv[3])
+sys.path.insert(0, sys.argv[1])
 from asymface_client._frames import decode_binary
-data = open(sys.argv[1], 'rb').read()
-ids = json.loads(sys.argv[2])
+data = open(sys.argv[2], 'rb').read()
+ids = json.loads(sys.argv[3])
 frame = decode_binary(data, ids, arrays=False)
 print(frame.seq, struct.pack('<d', frame.t).hex(), frame.skipped, int(frame.changes_only))
 for name, (left, right) in frame.avatars.items():
@@ -180,38 +220,17 @@ for name, (left, right) in frame.avatars.items():
         public static string[] Decode(byte[] frame, IList<string> ids)
         {
             var file = Path.GetTempFileName();
-            var script = Path.GetTempFileName();
             try
             {
                 File.WriteAllBytes(file, frame);
-                File.WriteAllText(script, Script);
                 var json = "[" + string.Join(",", ids.Select(i => "\"" + i + "\"").ToArray()) + "]";
-                var src = Path.Combine(LiveServer.Repo, "clients", "python", "src");
-                var info = new ProcessStartInfo(LiveServer.Python, Quote(script) + " " + Quote(file) + " " + Quote(json) + " " + Quote(src))
-                {
-                    UseShellExecute = false,
-                    RedirectStandardOutput = true,
-                    RedirectStandardError = true,
-                };
-                using (var p = Process.Start(info))
-                {
-                    var output = p.StandardOutput.ReadToEnd();
-                    var error = p.StandardError.ReadToEnd();
-                    if (!p.WaitForExit(30000)) throw new TimeoutException("the Python decoder did not finish");
-                    if (p.ExitCode != 0) throw new InvalidOperationException("the Python decoder failed:\n" + error);
-                    return output.Split(new[] { '\n' }, StringSplitOptions.RemoveEmptyEntries);
-                }
+                var output = PythonClient.Run("the Python decoder", Script, file, json);
+                return output.Split(new[] { '\n' }, StringSplitOptions.RemoveEmptyEntries);
             }
             finally
             {
                 File.Delete(file);
-                File.Delete(script);
             }
-        }
-
-        static string Quote(string s)
-        {
-            return "'" + s.Replace("'", "'\\''") + "'";
         }
 
         public static string Hex(byte[] bytes)

@@ -2,8 +2,6 @@
 // signatures is compared, the Python one read by inspect.signature in ASYMFACE_PYTHON.
 using System;
 using System.Collections.Generic;
-using System.Diagnostics;
-using System.IO;
 using System.Linq;
 using System.Reflection;
 using System.Text.RegularExpressions;
@@ -48,30 +46,7 @@ print(json.dumps({
         [TestFixtureSetUp]
         public void ReadPython()
         {
-            var script = Path.GetTempFileName();
-            try
-            {
-                File.WriteAllText(script, Script);
-                var src = Path.Combine(LiveServer.Repo, "clients", "python", "src");
-                var info = new ProcessStartInfo(LiveServer.Python, "'" + script + "' '" + src + "'")
-                {
-                    UseShellExecute = false,
-                    RedirectStandardOutput = true,
-                    RedirectStandardError = true,
-                };
-                using (var p = Process.Start(info))
-                {
-                    var output = p.StandardOutput.ReadToEnd();
-                    var error = p.StandardError.ReadToEnd();
-                    p.WaitForExit(30000);
-                    if (p.ExitCode != 0) throw new InvalidOperationException("reading the Python signatures failed:\n" + error);
-                    python = JObject.Parse(output);
-                }
-            }
-            finally
-            {
-                File.Delete(script);
-            }
+            python = JObject.Parse(PythonClient.Run("reading the Python signatures", Script));
         }
 
         static string Snake(string name)
