@@ -594,28 +594,19 @@ def test_a_destination_on_the_performer_port_warns() -> None:
     assert "the Head bone is not sent" in done.stderr
 
 
-def test_without_python_osc_asymface_vmc_exits_2_with_the_install_line() -> None:
+@pytest.mark.parametrize(
+    ("missing", "line"), [("pythonosc", NO_OSC), ("asymface_client", NO_CLIENT)], ids=["python-osc", "client"]
+)
+def test_without_python_osc_or_the_client_asymface_vmc_exits_2_with_the_install_line(missing: str, line: str) -> None:
     code = (
-        "import sys; sys.modules['pythonosc'] = None\n"
+        f"import sys; sys.modules[{missing!r}] = None\n"
         "from asymface.cli import main\n"
         "raise SystemExit(main(['vmc', '--avatar', 'a', '--names', 'arkit', '--url', 'http://127.0.0.1:9']))\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
     assert done.returncode == 2, done.stderr
-    assert done.stderr.splitlines() == [f"asymface: {NO_OSC}"]
-    assert "pip install 'asymface[osc]'" in NO_OSC
-
-
-def test_without_the_python_client_asymface_vmc_exits_2_with_the_install_line() -> None:
-    code = (
-        "import sys; sys.modules['asymface_client'] = None\n"
-        "from asymface.cli import main\n"
-        "raise SystemExit(main(['vmc', '--avatar', 'a', '--names', 'arkit', '--url', 'http://127.0.0.1:9']))\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
-    assert done.returncode == 2, done.stderr
-    assert done.stderr.splitlines() == [f"asymface: {NO_CLIENT}"]
-    assert "pip install 'asymface[osc]'" in NO_CLIENT
+    assert done.stderr.splitlines() == [f"asymface: {line}"]
+    assert "pip install 'asymface[osc]'" in line
 
 
 @pytest.mark.e2e
