@@ -225,7 +225,7 @@ def test_a_view_after_flow_writes_shows_what_a_new_view_shows() -> None:
         np.testing.assert_array_equal(got[0], fresh[0])
         np.testing.assert_array_equal(got[1], fresh[1])
     f1 = c.get("f1")
-    assert f1 is not None and view._bank is not None and f1.flow in view._bank.flows
+    assert f1 is not None and view.bank is not None and f1.flow in view.bank.flows
 
 
 @pytest.mark.parametrize("bad", ["", "a" * 65, "a/b", "a b", "é", 7, None])
@@ -303,10 +303,10 @@ def test_a_flow_write_goes_into_the_views_bank_in_place_unless_a_job_reads_that_
         w.play(avatar_id, two_keys(i / 300), now=0.0)
     view = View(c, ids)
     evaluate([view], 0.1)
-    bank = view._bank
+    bank = view.bank
     w.play(ids[3], two_keys(0.9), now=0.2)
     assert view.bank_job(max_inline=0) is None  # written into the bank's column on the loop: no job
-    assert view._bank is bank and bank is not None and bank.flows[3] is c.get(ids[3]).flow  # type: ignore[union-attr]
+    assert view.bank is bank and bank is not None and bank.flows[3] is c.get(ids[3]).flow  # type: ignore[union-attr]
     fresh = View(c, ids)
     for t in (0.3, 0.9, 1.4):
         assert np.array_equal(evaluate([view], t)[1], evaluate([fresh], t)[1])

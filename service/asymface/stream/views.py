@@ -69,6 +69,12 @@ class View:
     def __len__(self) -> int:
         return len(self._ids)
 
+    @property
+    def bank(self) -> FlowBank | None:
+        """The FlowBank the view samples its flow avatars from, one column each; None until the first poses
+        with flows (and again after set_ids). Read-only to callers: the view updates it or makes a new one."""
+        return self._bank
+
     def set_ids(self, ids: Sequence[str]) -> None:
         self._ids = list(ids)
         self._ids_version += 1
