@@ -100,11 +100,11 @@ def test_assign_keeps_the_sampling_path_of_a_bank_packed_from_scratch() -> None:
     base = _crowd(5)
     bank = FlowBank(base)
     assert bank.assign(np.array([1]), [two_keys(2.0, ease="linear")])
-    assert bank._packed.vad.eases == {0, 1}
+    assert bank.vad_eases == {"linear", "smooth"}
     smooth, still = two_keys(2.0), flow([key(0.0, A, "cubic")])
     assert bank.assign(np.array([1, 3]), [smooth, still])
     wanted = [base[0], smooth, base[2], still, base[4]]
-    assert bank._packed.vad.eases == FlowBank(wanted)._packed.vad.eases == {1}
+    assert bank.vad_eases == FlowBank(wanted).vad_eases == {"smooth"}
     _same_bits(bank, wanted)
 
 

@@ -19,7 +19,7 @@ from ..asymmetry import (
 from ..errors import InvalidParameter
 from ..mapping import check_beta
 from .sampler import _check_times, _locate_bisect, _locate_sorted, _Packed, _put, _Rows
-from .tracks import FlowSample, Track, _frozen
+from .tracks import EASES, Ease, FlowSample, Track, _frozen
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,6 +224,12 @@ class FlowBank:
     def duration(self) -> np.ndarray:
         """(N,) float64 seconds, each flow's duration, in the order of `flows`."""
         return self._packed.duration
+
+    @property
+    def vad_eases(self) -> frozenset[Ease]:
+        """The eases (names of EASES) of the VAD tracks' segments: they pick the bank's sampling path, so a bank
+        changed by `assign` has those of a bank packed from scratch with the same flows."""
+        return frozenset(EASES[code] for code in self._packed.vad.eases)
 
     def sample(self, times: object) -> FlowSample:
         """Sample at times (T,) shared by all flows, or (T, N) per flow; float64 seconds.
