@@ -101,11 +101,12 @@ def ease_code(name: str) -> int:
 
 def ease_weight(code: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Weights w in [0, 1] of the new pose: code (...) int8 into EASES, u (...) float64 in [0, 1]."""
-    w: np.ndarray = np.select(
-        [code == _SMOOTH, code == _STEP],
-        [u * u * (3.0 - 2.0 * u), np.where(u >= 1.0, 1.0, 0.0)],
-        u,  # linear, and cubic through two keys
-    )
+    # What np.select([smooth, step], [u * u * (3 - 2u), u >= 1], u) gives (linear, and cubic through two keys,
+    # keep u), without its per-call overhead, which is most of a poll's cost for one avatar.
+    w: np.ndarray = np.where(code == _SMOOTH, u * u * (3.0 - 2.0 * u), u)
+    step = code == _STEP
+    if step.any():
+        w = np.where(step, np.where(u >= 1.0, 1.0, 0.0), w)
     return w
 
 
@@ -115,10 +116,9 @@ def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray, *, out: np.ndarray | None
     The result has b's memory layout (a crowd's poses come column-major from View.poses, see faces). `out`
     (which may be b itself, as View.poses passes its own copy) receives it; else it is a new array.
     """
-    ww = np.expand_dims(w, -1)
-    shape = np.broadcast_shapes(a.shape, b.shape, ww.shape)
+    ww = w[..., None]
     if out is None:
-        out = np.empty_like(b, shape=shape)
+        out = np.empty_like(b, shape=np.broadcast_shapes(a.shape, b.shape, ww.shape))
     # b * w first, so that out may be b; the sum is the same either way round.
     np.multiply(b, ww, out=out)
     out += a * (1.0 - ww)

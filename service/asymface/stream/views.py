@@ -91,7 +91,8 @@ class View:
             self._generation = self.crowd.generation
             # Ids subscribed in the order they were created sit in consecutive rows: gather by slicing.
             contiguous = len(rows) > 0 and rows[0] > 0 and int(rows[-1]) - int(rows[0]) == len(rows) - 1
-            self._slice = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous and (np.diff(rows) == 1).all() else None
+            contiguous = contiguous and (len(rows) == 1 or bool((np.diff(rows) == 1).all()))
+            self._slice = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else None
         return self._rows
 
     def take(self, array: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
@@ -128,7 +129,11 @@ class View:
             self._flows_into(dest, at, t)
         span = self.take(c.span, at)
         since = t - self.take(c.start, at)
-        u = np.where(span > 0.0, np.clip(since / np.where(span > 0.0, span, 1.0), 0.0, 1.0), since >= 0.0)
+        spans = span > 0.0
+        ratio = since / np.where(spans, span, 1.0)
+        np.minimum(ratio, 1.0, out=ratio)  # np.clip's bits, from two ufuncs (np.clip costs more for a few rows)
+        np.maximum(ratio, 0.0, out=ratio)
+        u = np.where(spans, ratio, since >= 0.0)
         w = ease_weight(self.take(c.ease, at), u.astype(np.float64))
         return blend(self.take(c.origin, at), dest, w, out=dest)
 
