@@ -18,6 +18,7 @@ import asyncio
 import contextlib
 import dataclasses
 import importlib.metadata
+import itertools
 import json
 import os
 import platform
@@ -64,6 +65,10 @@ DISTRIBUTIONS = (
 _OPENER = urllib.request.build_opener(urllib.request.ProxyHandler({}))
 POST_BODY = b'{"left":{"keyword":"neutral"},"right":{"keyword":"happy"},"bias":-0.3}'
 AVATAR_BODY = b'{"left":{"keyword":"sad"},"right":{"keyword":"happy"},"transition_s":0}'
+#: An avatar still moving an hour later: each poll computes its face (nothing kept for a resting avatar).
+MOVING_BODY = b'{"left":{"keyword":"sad"},"right":{"keyword":"happy"},"transition_s":3600}'
+DISTINCT = 20_000  # distinct requests of the "-new" targets: more than api/fast.Memo keeps
+DISTINCT_POST = b'{"left":{"keyword":"neutral"},"right":{"keyword":"happy"},"bias":-0.{n}}'
 
 
 def _batch_body() -> bytes:
@@ -100,6 +105,17 @@ class Target:
     connections: int | None = None  # overrides --connections (big bodies need few)
     min_seconds: float = 0.0  # a floor on --seconds: enough for a target whose requests take ~0.5 s each
     setup: bytes = b""  # a PUT body for the path, sent once before the run (an avatar for GET to poll)
+    #: > 0: "{n}" in the path and the body becomes n, 0 to distinct - 1 in turn, zero-padded to five digits,
+    #: so that no request repeats within a cycle: the figure of a route's compute, not of its memo
+    distinct: int = 0
+
+    def requests(self) -> list[tuple[str, bytes]]:
+        """The (path, body) pairs sent in turn: one, or `distinct` of them."""
+        if not self.distinct:
+            return [(self.path, self.body)]
+        return [
+            (self.path.replace("{n}", f"{n:05d}"), self.body.replace(b"{n}", b"%05d" % n)) for n in range(self.distinct)
+        ]
 
 
 SERVERS = {
@@ -140,6 +156,26 @@ TARGETS = {
         Target("get-face", "GET /v1/face?...", "asymface", "GET", "/v1/face?left=sad&right=happy&bias=0.2", goal=1.2),
         Target(
             "get-avatar", "GET /v1/avatars/{id}", "asymface", "GET", "/v1/avatars/poll", goal=1.2, setup=AVATAR_BODY
+        ),
+        # The same routes with every request new (past their memos: a face computed each time), no goal.
+        Target(
+            "post-face-new", "POST /v1/face, each new", "asymface", "POST", "/v1/face", DISTINCT_POST, distinct=DISTINCT
+        ),
+        Target(
+            "get-face-new",
+            "GET /v1/face, each new",
+            "asymface",
+            "GET",
+            "/v1/face?left=sad&right=happy&bias=0.{n}",
+            distinct=DISTINCT,
+        ),
+        Target(
+            "get-avatar-moving",
+            "GET /v1/avatars/{id}, moving",
+            "asymface",
+            "GET",
+            "/v1/avatars/moving",
+            setup=MOVING_BODY,
         ),
         Target("raw-asgi", "raw ASGI GET /", "raw", "GET", "/"),
         Target(
@@ -309,8 +345,9 @@ def check(target: Target, base: str) -> None:
         put.add_header("Content-Type", "application/json")
         with _OPENER.open(put, timeout=5.0) as r:
             r.read()
-    request = urllib.request.Request(base + target.path, data=target.body or None, method=target.method)
-    if target.body:
+    path, body = target.requests()[-1]
+    request = urllib.request.Request(base + path, data=body or None, method=target.method)
+    if body:
         request.add_header("Content-Type", "application/json")
     try:
         with _OPENER.open(request, timeout=30.0) as r:
@@ -333,11 +370,25 @@ end
 """
 
 
+_WRK_DISTINCT = """
+local n = -1
+request = function()
+  n = (n + 1) % {distinct}
+  local v = string.format("%05d", n)
+  local path = wrk.path:gsub("{{n}}", v)
+  local body = wrk.body and (wrk.body:gsub("{{n}}", v)) or nil
+  return wrk.format(nil, path, nil, body)
+end
+"""
+
+
 def wrk_script(target: Target) -> str:
     lines = [f'wrk.method = "{target.method}"']
     if target.body:
         # A long bracket string: the JSON needs no escaping.
         lines += [f"wrk.body = [==[{target.body.decode()}]==]", 'wrk.headers["Content-Type"] = "application/json"']
+    if target.distinct:
+        lines.append(_WRK_DISTINCT.format(distinct=target.distinct))
     return "\n".join(lines) + "\n" + _WRK_DONE
 
 
@@ -364,23 +415,29 @@ def run_wrk(wrk: str, url: str, script: Path, seconds: float, connections: int, 
 # ---------------------------------------------------------------------------- Python fallback client
 
 
-def http_request(target: Target, port: int) -> bytes:
-    head = f"{target.method} {target.path} HTTP/1.1\r\nHost: {HOST}:{port}\r\n"
-    if target.body:
-        head += f"Content-Type: application/json\r\nContent-Length: {len(target.body)}\r\n"
-    return (head + "\r\n").encode() + target.body
+def http_requests(target: Target, port: int) -> list[bytes]:
+    out = []
+    for path, body in target.requests():
+        head = f"{target.method} {path} HTTP/1.1\r\nHost: {HOST}:{port}\r\n"
+        if body:
+            head += f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n"
+        out.append((head + "\r\n").encode() + body)
+    return out
 
 
-async def _connection(port: int, request: bytes, deadline: float, latencies: list[float], errors: list[int]) -> None:
-    """One keep-alive connection sending `request` until `deadline`; only complete 2xx responses count."""
+async def _connection(
+    port: int, requests: list[bytes], deadline: float, latencies: list[float], errors: list[int]
+) -> None:
+    """One keep-alive connection sending `requests` in turn until `deadline`; only complete 2xx responses count."""
     try:
         reader, writer = await asyncio.open_connection(HOST, port)
     except OSError:
         errors.append(1)
         return
     try:
+        turn = itertools.cycle(requests)
         while (start := time.perf_counter()) < deadline:
-            writer.write(request)
+            writer.write(next(turn))
             head = await reader.readuntil(b"\r\n\r\n")
             at = head.lower().find(b"\r\ncontent-length:")
             if at < 0:  # every app here sends Content-Length; anything else is not HTTP we can count
@@ -400,11 +457,13 @@ async def _connection(port: int, request: bytes, deadline: float, latencies: lis
         writer.close()
 
 
-async def _load(port: int, request: bytes, seconds: float, connections: int) -> Sample:
+async def _load(port: int, requests: list[bytes], seconds: float, connections: int) -> Sample:
     latencies: list[float] = []
     errors: list[int] = []
     deadline = time.perf_counter() + seconds  # perf_counter: uvloop's loop.time() ticks in whole ms
-    tasks = [asyncio.ensure_future(_connection(port, request, deadline, latencies, errors)) for _ in range(connections)]
+    tasks = [
+        asyncio.ensure_future(_connection(port, requests, deadline, latencies, errors)) for _ in range(connections)
+    ]
     # One bound for the whole run rather than a timer per request (which would cost the client more than
     # the server): a connection still waiting 5 s after the deadline is cancelled and counted as an error.
     _, stuck = await asyncio.wait(tasks, timeout=seconds + 5.0)
@@ -419,7 +478,7 @@ async def _load(port: int, request: bytes, seconds: float, connections: int) -> 
 
 def run_python(target: Target, port: int, seconds: float, connections: int) -> Sample:
     """HTTP/1.1 keep-alive over raw asyncio sockets, `connections` at a time, in this process."""
-    coro = _load(port, http_request(target, port), seconds, connections)
+    coro = _load(port, http_requests(target, port), seconds, connections)
     try:
         import uvloop  # uvicorn[standard] brings it; a faster client disturbs the measurement less
     except ImportError:
