@@ -186,7 +186,7 @@ TARGETS = {
             "/v1/faces",
             _batch_body(),
             items=BATCH_FACES,
-            per="post-face",
+            per="post-face-new",  # 1,000 different faces against single requests of different faces
             goal=25.0,
             connections=8,
         ),

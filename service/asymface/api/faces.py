@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from itertools import chain
+from itertools import chain, repeat
 from operator import attrgetter
 from typing import Any
 
@@ -34,10 +34,19 @@ from fastapi.routing import APIRoute
 from pydantic import TypeAdapter, ValidationError
 from starlette.responses import Response
 
-from ..core.asymmetry import SymmetricSource, compose
+from ..core.asymmetry import (
+    BIAS_RANGE,
+    BIAS_VALENCE_WEIGHT_RANGE,
+    DEFAULT_BIAS_VALENCE_WEIGHT,
+    DELTA_RANGE,
+    INTER_FACE_RANGE,
+    WEIGHT_RANGE,
+    SymmetricSource,
+    compose,
+)
 from ..core.decimals import round_decimals
 from ..core.errors import AsymfaceError, InvalidParameter, UnknownKeyword, UnknownTarget
-from ..core.lexicon import Lexicon
+from ..core.lexicon import MAX_KEYWORD_CHARS, Lexicon
 from ..core.mapping import check_beta
 from ..core.retarget import Profile, targets
 from ..settings import Settings
@@ -148,15 +157,42 @@ class Batch:
         pieces = []
         for start in range(0, len(both), chunk):
             part = both[start : start + chunk]
+            mine = extras.keys() & range(start, start + len(part))
+            if not mine:
+                pieces.append(_joined(part))
+                continue
             lv, lf, rv, rf = (_rows(part[:, s, cols]) for s in (0, 1) for cols in (slice(0, 3), slice(3, 15)))
             faces = [_FACE % face for face in zip(lv, lf, rv, rf, strict=True)]
-            for i in extras.keys() & range(start, start + len(part)):
+            for i in mine:
                 faces[i - start] = faces[i - start][:-1] + b',"outputs":' + orjson.dumps(extras[i]) + b"}"
-            pieces.append(b",".join(faces))
-        return b'{"faces":[' + b",".join(pieces) + b"]}"
+            pieces.append(b",".join(faces) + b",")
+        return b'{"faces":[' + b"".join(pieces)[:-1] + b"]}"
 
 
 _FACE = b'{"left":{"vad":[%b],"fpa":[%b]},"right":{"vad":[%b],"fpa":[%b]}}'
+#: What goes around the sides' rows in _joined (each left row comes with its "[", each right row with its "]").
+_SIDE_PIECES = (b'{"left":{"vad":', b'],"fpa":', b']},"right":{"vad":[', b',"fpa":[', b"}},")
+
+
+def _joined(part: np.ndarray) -> bytes:
+    """The faces of a (k, 2, 15) rounded chunk as _FACE writes them, each followed by a comma, at C speed.
+
+    One dumps of the (k, 2, 3) VADs and one of the (k, 2, 12) FPAs, each split at "],[": that cuts between the
+    two sides of a face and inside the "]],[[" between faces, so the pieces alternate left, right, the left ones
+    starting with "[" and the right ones ending with "]" (the first and the last with two more brackets, cut).
+    Joined with _SIDE_PIECES in between: no Python operation per face.
+    """
+    lv, rv = _sides(part[:, :, 0:3])
+    lf, rf = _sides(part[:, :, 3:15])
+    p0, p1, p2, p3, p4 = map(repeat, _SIDE_PIECES)
+    faces = zip(p0, lv, p1, lf, p2, rv, p3, rf, p4, strict=False)  # the repeats are endless
+    return b"".join(chain.from_iterable(faces))
+
+
+def _sides(a: np.ndarray) -> tuple[list[bytes], list[bytes]]:
+    cut = orjson.dumps(np.ascontiguousarray(a), option=_JSON).split(b"],[")
+    cut[0], cut[-1] = cut[0][2:], cut[-1][:-2]
+    return cut[0::2], cut[1::2]
 
 
 def _rows(a: np.ndarray) -> list[bytes]:
@@ -186,6 +222,108 @@ def validate(raw: bytes, most: int, chunk: int = VALIDATE_FACES) -> list[FaceReq
         except ValidationError:
             pass
     return FacesRequest.model_validate_json(raw).faces  # raises the error (a valid body never gets here)
+
+
+# --- Plain batches: read without pydantic models ------------------------------------------------------
+# A batch whose faces all have the common shape (sides given as a keyword or a VAD, with or without their own
+# edits; I, b, c and symmetric_source; nothing else) and plainly valid values is read straight into a Batch's
+# rows. Anything else, an error included, goes to `validate` and Gather, which word it: so a batch's answer and
+# its errors are theirs by construction, as the plain query reading of face.py is FastAPI's. A test compares
+# the two readings' rows bit for bit over valid batches and sends the edge cases of strict typing.
+
+_PLAIN_FACE = frozenset(("left", "right", "inter_face", "bias", "bias_valence_weight", "symmetric_source"))
+_PLAIN_SIDE = frozenset(("keyword", "vad", "dv", "da", "dd", "weight"))
+_PLAIN_SOURCES = frozenset(("left", "mean", "right"))
+_PLAIN_SCALARS = (("inter_face", 0.0), ("bias", 0.0), ("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT))
+_NUMBERS = frozenset((int, float))  # what a strict float field takes (not bool: type(True) is bool)
+# The bounds of each column of _ROW, as the wire models check them (the both-sides edits are zeros here).
+_LOW = np.array(
+    [-1.0] * 6
+    + [DELTA_RANGE[0]] * 6
+    + [WEIGHT_RANGE[0]] * 2
+    + [0.0] * 4
+    + [INTER_FACE_RANGE[0], BIAS_RANGE[0], BIAS_VALENCE_WEIGHT_RANGE[0]]
+)
+_HIGH = np.array(
+    [1.0] * 6
+    + [DELTA_RANGE[1]] * 6
+    + [WEIGHT_RANGE[1]] * 2
+    + [0.0] * 4
+    + [INTER_FACE_RANGE[1], BIAS_RANGE[1], BIAS_VALENCE_WEIGHT_RANGE[1]]
+)
+
+
+def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
+    """The Batch that validate and Gather make of `raw`, or None when the body is not plainly a batch of the
+    common shape with valid values (see above); raises nothing.
+
+    Column by column, each a map of a C function (dict.get, type, len, frozenset.issuperset) over all faces or
+    sides: a Python loop per face cost more than the rest of the batch.
+    """
+    try:
+        doc = pydantic_core.from_json(raw)
+    except ValueError:
+        return None
+    faces = doc.get("faces") if type(doc) is dict and len(doc) == 1 else None
+    if type(faces) is not list or not 0 < len(faces) <= most:
+        return None
+    try:  # dict.get refuses anything but a dict (TypeError): the faces and the sides are dicts past here
+        lefts: list[Any] = list(map(dict.get, faces, repeat("left")))
+        given = map(dict.get, faces, repeat("right"))
+        rights: list[Any] = [left if right is None else right for left, right in zip(lefts, given, strict=True)]
+        sides: list[Any] = lefts + rights  # an absent right is left, edits included, as face_arrays has it
+        vads: list[Any] = list(map(dict.get, sides, repeat("vad")))
+    except TypeError:
+        return None
+    if not (all(map(_PLAIN_FACE.issuperset, faces)) and all(map(_PLAIN_SIDE.issuperset, sides))):
+        return None
+    keywords = list(map(dict.get, sides, repeat("keyword")))
+    named = [i for i, keyword in enumerate(keywords) if keyword is not None]
+    if set(map(type, vads)) - {list, type(None)} or vads.count(None) != len(named):
+        return None  # a vad that is not a list, or a side with neither or both of vad and keyword
+    known: dict[str, tuple[float, float, float]] = {}
+    for i in named:
+        keyword = keywords[i]
+        if vads[i] is not None or type(keyword) is not str or not 0 < len(keyword) <= MAX_KEYWORD_CHARS:
+            return None
+        vad = known.get(keyword)
+        if vad is None:
+            try:
+                vad = known[keyword] = lexicon.lookup(keyword).vad
+            except UnknownKeyword:
+                return None
+        vads[i] = vad
+    if set(map(len, vads)) != {3}:
+        return None
+    # Sides of one field each (a vad or a keyword, the common case) have no edits: their columns stay 0.
+    edited = set(map(len, sides)) != {1}
+    names = ("dv", "da", "dd", "weight") if edited else ()
+    columns = [list(chain.from_iterable(vads))]
+    columns += [list(map(dict.get, faces, repeat(name), repeat(default))) for name, default in _PLAIN_SCALARS]
+    columns += [list(map(dict.get, sides, repeat(name), repeat(0.0))) for name in names]
+    if not set(map(type, chain.from_iterable(columns))) <= _NUMBERS:
+        return None
+    sources = list(map(dict.get, faces, repeat("symmetric_source"), repeat("left")))
+    if set(map(type, sources)) != {str} or not set(sources) <= _PLAIN_SOURCES:
+        return None
+    n = len(faces)
+    rows = np.zeros((n, _ROW))  # the both-sides edits stay 0: no face here has any
+    try:
+        vad_rows = np.array(columns[0], dtype=np.float64).reshape(2, n, 3)
+        rows[:, _BASE] = vad_rows.transpose(1, 0, 2).reshape(n, 6)
+        rows[:, _INTER : _C + 1] = np.array(columns[1:4], dtype=np.float64).T
+        if edited:
+            edits = np.array(columns[4:], dtype=np.float64).reshape(4, 2, n)
+            rows[:, _DELTA] = edits[:3].transpose(2, 1, 0).reshape(n, 6)
+            rows[:, _WEIGHT] = edits[3].T
+    except OverflowError:  # an integer past the float range
+        return None
+    if not ((rows >= _LOW) & (rows <= _HIGH)).all():  # NaN and infinities fail too
+        return None
+    groups: dict[GroupKey, np.ndarray] = {}
+    for source in set(sources):
+        groups[source, None] = np.flatnonzero([s == source for s in sources])
+    return Batch(rows, groups, [])
 
 
 _EDITS = attrgetter("dv", "da", "dd", "weight")
@@ -311,7 +449,7 @@ def router(lexicon: Lexicon, beta: np.ndarray, settings: Settings, profiles: Map
     most = settings.max_batch_faces
 
     def answer(raw: bytes, binary: bool) -> Response:
-        batch = gather(validate(raw, most), binary)
+        batch = plain_batch(raw, most, lexicon) or gather(validate(raw, most), binary)
         if binary:
             headers = {"X-Asymface-Faces": str(len(batch.rows))}
             return Response(batch.binary(beta), media_type=BINARY, headers=headers)
