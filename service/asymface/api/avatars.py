@@ -18,23 +18,39 @@ from typing import Annotated, Any
 
 import numpy as np
 import orjson
+import pydantic_core
 from fastapi import APIRouter, FastAPI, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from starlette.datastructures import Headers
 from starlette.responses import Response
 from starlette.types import Scope
 
-from ..core.asymmetry import edit
+from ..core.asymmetry import (
+    BIAS_RANGE,
+    BIAS_VALENCE_WEIGHT_RANGE,
+    DEFAULT_BIAS_VALENCE_WEIGHT,
+    INTER_FACE_RANGE,
+    edit,
+)
 from ..core.decimals import round_decimals, round_time
 from ..core.errors import InvalidParameter, UnknownKeyword, shown
-from ..core.flows import Flow, parse_flow
+from ..core.flows import DEFAULT_EASE, EASES, Flow, parse_flow
 from ..core.lexicon import Lexicon
 from ..core.retarget import REGIONS, Profile
 from ..hub.base import APPLY_SLICE, Hub
 from ..settings import Settings
 from ..stream.crowd import AvatarState, Crowd, UnknownAvatar
 from ..stream.outputs import Output, OutputPlan, layer, parse_regions
-from ..stream.pose import POSE_SIZE, SYMMETRIC_MIX, Resolver, Target, ease_code, parse_target
+from ..stream.pose import (
+    DEFAULT_TRANSITION_S,
+    MAX_TRANSITION_S,
+    POSE_SIZE,
+    SYMMETRIC_MIX,
+    Resolver,
+    Target,
+    ease_code,
+    parse_target,
+)
 from ..stream.protocol import SELF
 from ..stream.views import View, evaluate
 from . import body, face
@@ -43,6 +59,7 @@ from .errors import InvalidRequest, describe
 from .fast import AsgiRoute
 from .offload import Offload
 from .openapi import operation_id
+from .plain import Choice, Number, read_faces
 from .schemas import (
     AVATAR_ID_PATTERN,
     AvatarBulkRequest,
@@ -244,10 +261,7 @@ def compile_targets(ids: Sequence[str], models: Sequence[AvatarTarget], resolve:
         if m.both is not None:
             both[row] = (m.both.dv, m.both.da, m.both.dd, m.both.weight)
         scalars[row] = (m.inter_face, m.bias, m.bias_valence_weight, SYMMETRIC_MIX[m.symmetric_source])
-    pose = np.empty((n, POSE_SIZE))
-    pose[:, 0:6] = edit(sides[..., 0:3], sides[..., 3:6], sides[..., 6], both[:, 0:3], both[:, 3]).reshape(n, 6)
-    pose[:, 6:10] = scalars
-    pose.setflags(write=False)  # its rows are the targets' poses, read-only as parse_target's are
+    pose = compile_poses(sides, both, scalars)
     return [
         Target(
             pose[row],
@@ -257,6 +271,62 @@ def compile_targets(ids: Sequence[str], models: Sequence[AvatarTarget], resolve:
             m.speaking,
         )
         for row, m in enumerate(models)
+    ]
+
+
+def compile_poses(sides: np.ndarray, both: np.ndarray, scalars: np.ndarray) -> np.ndarray:
+    """(n, POSE_SIZE) read-only poses, parse_target's to the bit, from each avatar's sides (n, 2, 7: v, a, d, dv,
+    da, dd, weight), both-sides edits (n, 4: dv, da, dd, weight) and scalars (n, 4: I, b, c, symmetric mix):
+    the edits of all of them in one asymmetry.edit call."""
+    n = len(sides)
+    pose = np.empty((n, POSE_SIZE))
+    pose[:, 0:6] = edit(sides[..., 0:3], sides[..., 3:6], sides[..., 6], both[:, 0:3], both[:, 3]).reshape(n, 6)
+    pose[:, 6:10] = scalars
+    pose.setflags(write=False)  # its rows are the targets' poses, read-only as parse_target's are
+    return pose
+
+
+#: The fields of a plainly read AvatarTarget beside its sides (api/plain.py), and the codes of its choices.
+_PLAIN_NUMBERS = (
+    Number("inter_face", 0.0, *INTER_FACE_RANGE),
+    Number("bias", 0.0, *BIAS_RANGE),
+    Number("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT, *BIAS_VALENCE_WEIGHT_RANGE),
+    Number("transition_s", DEFAULT_TRANSITION_S, 0.0, MAX_TRANSITION_S),
+)
+_PLAIN_CHOICES = (
+    Choice("symmetric_source", "left", frozenset(SYMMETRIC_MIX)),
+    Choice("ease", DEFAULT_EASE, frozenset(EASES)),
+)
+_EASE_CODES: dict[str, int] = {name: ease_code(name) for name in EASES}
+
+
+def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Target]] | None:
+    """What parse_bulk gives for `raw`, or None when its avatars are not all plainly of the common shape
+    (api/plain.read_faces: no both, regions or speaking) with valid values and ids; raises nothing. Then
+    parse_bulk reads it, and words its errors."""
+    try:
+        doc = pydantic_core.from_json(raw)
+    except ValueError:
+        return None
+    avatars = doc.get("avatars") if type(doc) is dict and len(doc) == 1 else None
+    if type(avatars) is not dict or not 0 < len(avatars) <= limit or SELF in avatars:
+        return None
+    ids = list(avatars)
+    if not all(map(_AVATAR_ID.fullmatch, ids)):
+        return None
+    plain = read_faces(list(avatars.values()), lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
+    if plain is None:
+        return None
+    n = len(ids)
+    scalars = np.empty((n, 4))
+    scalars[:, 0:3] = plain.numbers[:, 0:3]
+    scalars[:, 3] = list(map(SYMMETRIC_MIX.__getitem__, plain.choices[0]))
+    pose = compile_poses(plain.sides, np.zeros((n, 4)), scalars)
+    eases = map(_EASE_CODES.__getitem__, plain.choices[1])
+    spans = plain.numbers[:, 3].tolist()
+    return [
+        (avatar_id, Target(pose[row], span, ease, None, None))
+        for row, (avatar_id, span, ease) in enumerate(zip(ids, spans, eases, strict=True))
     ]
 
 
@@ -270,22 +340,13 @@ def transitions(crowd: Crowd, targets: Sequence[tuple[str, Target]], now: float,
     ids = [avatar_id for avatar_id, _ in targets]
     origins = np.ascontiguousarray(View(crowd, ids).poses(now)) if ids else np.zeros((0, 10))
     origins.setflags(write=False)
+    expires = now + ttl
+    layering, moving = crowd.layering, AvatarState.moving
     out = []
     for (avatar_id, target), origin in zip(targets, origins, strict=True):
-        regions, speaking = crowd.layering(avatar_id, target.regions, target.speaking)
+        regions, speaking = layering(avatar_id, target.regions, target.speaking)
         out.append(
-            AvatarState(
-                id=avatar_id,
-                rev=0,
-                start=now,
-                transition_s=target.transition_s,
-                ease=target.ease,
-                origin=origin,
-                target=target.pose,
-                expires=now + ttl,
-                regions=regions,
-                speaking=speaking,
-            )
+            moving(avatar_id, now, target.transition_s, target.ease, origin, target.pose, expires, regions, speaking)
         )
     return out
 
@@ -304,6 +365,11 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
     # One thread: a bulk write is validated there, off the loop; more waiting ones get 503 busy at once.
     bulk = Offload("bulk-avatars", 1, 4)
     resolve: Resolver = lexicon.resolve
+
+    def read_bulk(raw: bytes) -> list[tuple[str, Target]]:
+        """A bulk body's targets: read plainly when it can be, else by the models (which word its errors)."""
+        most = settings.max_bulk_avatars
+        return plain_bulk(raw, lexicon, most) or parse_bulk(raw, resolve, most)
 
     def json(doc: object, status: int = 200) -> Response:
         return Response(orjson.dumps(doc, option=_JSON), status_code=status, media_type="application/json")
@@ -465,7 +531,7 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         # orjson's). What touches the crowd stays on the loop, in slices of APPLY_SLICE with the loop free
         # between them: the states and the upsert. The loop's longest stalls are then that decode and the full
         # collections of the cyclic GC over the request's objects.
-        targets = await bulk.run(parse_bulk, raw, resolve, settings.max_bulk_avatars)
+        targets = await bulk.run(read_bulk, raw)
         now = round_time(hub.now())
         states: list[AvatarState] = []
         for i in range(0, len(targets), APPLY_SLICE):

@@ -38,15 +38,14 @@ from ..core.asymmetry import (
     BIAS_RANGE,
     BIAS_VALENCE_WEIGHT_RANGE,
     DEFAULT_BIAS_VALENCE_WEIGHT,
-    DELTA_RANGE,
     INTER_FACE_RANGE,
-    WEIGHT_RANGE,
+    SYMMETRIC_SOURCES,
     SymmetricSource,
     compose,
 )
 from ..core.decimals import round_decimals
 from ..core.errors import AsymfaceError, InvalidParameter, UnknownKeyword, UnknownTarget
-from ..core.lexicon import MAX_KEYWORD_CHARS, Lexicon
+from ..core.lexicon import Lexicon
 from ..core.mapping import check_beta
 from ..core.retarget import Profile, targets
 from ..settings import Settings
@@ -56,6 +55,7 @@ from .face import ERRORS, layering, output_plan
 from .flows import BINARY, wants_binary
 from .offload import Offload
 from .openapi import operation_id
+from .plain import Choice, Number, read_faces
 from .schemas import Emotion, ErrorBody, FaceRequest, FacesRequest, FacesResponse
 
 #: Bodies of at most this many bytes (~150 faces) are answered on the loop, where they cost less than the hand-off
@@ -225,41 +225,20 @@ def validate(raw: bytes, most: int, chunk: int = VALIDATE_FACES) -> list[FaceReq
 
 
 # --- Plain batches: read without pydantic models ------------------------------------------------------
-# A batch whose faces all have the common shape (sides given as a keyword or a VAD, with or without their own
-# edits; I, b, c and symmetric_source; nothing else) and plainly valid values is read straight into a Batch's
-# rows. Anything else, an error included, goes to `validate` and Gather, which word it: so a batch's answer and
-# its errors are theirs by construction, as the plain query reading of face.py is FastAPI's. A test compares
-# the two readings' rows bit for bit over valid batches and sends the edge cases of strict typing.
 
-_PLAIN_FACE = frozenset(("left", "right", "inter_face", "bias", "bias_valence_weight", "symmetric_source"))
-_PLAIN_SIDE = frozenset(("keyword", "vad", "dv", "da", "dd", "weight"))
-_PLAIN_SOURCES = frozenset(("left", "mean", "right"))
-_PLAIN_SCALARS = (("inter_face", 0.0), ("bias", 0.0), ("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT))
-_NUMBERS = frozenset((int, float))  # what a strict float field takes (not bool: type(True) is bool)
-# The bounds of each column of _ROW, as the wire models check them (the both-sides edits are zeros here).
-_LOW = np.array(
-    [-1.0] * 6
-    + [DELTA_RANGE[0]] * 6
-    + [WEIGHT_RANGE[0]] * 2
-    + [0.0] * 4
-    + [INTER_FACE_RANGE[0], BIAS_RANGE[0], BIAS_VALENCE_WEIGHT_RANGE[0]]
+#: The fields of a plainly read face beside its sides (api/plain.py).
+_PLAIN_NUMBERS = (
+    Number("inter_face", 0.0, *INTER_FACE_RANGE),
+    Number("bias", 0.0, *BIAS_RANGE),
+    Number("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT, *BIAS_VALENCE_WEIGHT_RANGE),
 )
-_HIGH = np.array(
-    [1.0] * 6
-    + [DELTA_RANGE[1]] * 6
-    + [WEIGHT_RANGE[1]] * 2
-    + [0.0] * 4
-    + [INTER_FACE_RANGE[1], BIAS_RANGE[1], BIAS_VALENCE_WEIGHT_RANGE[1]]
-)
+_PLAIN_CHOICES = (Choice("symmetric_source", "left", frozenset(SYMMETRIC_SOURCES)),)
 
 
 def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
-    """The Batch that validate and Gather make of `raw`, or None when the body is not plainly a batch of the
-    common shape with valid values (see above); raises nothing.
-
-    Column by column, each a map of a C function (dict.get, type, len, frozenset.issuperset) over all faces or
-    sides: a Python loop per face cost more than the rest of the batch.
-    """
+    """The Batch that validate and Gather make of `raw`, or None when its faces are not all plainly of the common
+    shape (api/plain.read_faces: no both, beta, outputs, regions or speaking) with valid values; raises nothing.
+    Then validate and Gather read it, and word its errors."""
     try:
         doc = pydantic_core.from_json(raw)
     except ValueError:
@@ -267,62 +246,20 @@ def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
     faces = doc.get("faces") if type(doc) is dict and len(doc) == 1 else None
     if type(faces) is not list or not 0 < len(faces) <= most:
         return None
-    try:  # dict.get refuses anything but a dict (TypeError): the faces and the sides are dicts past here
-        lefts: list[Any] = list(map(dict.get, faces, repeat("left")))
-        given = map(dict.get, faces, repeat("right"))
-        rights: list[Any] = [left if right is None else right for left, right in zip(lefts, given, strict=True)]
-        sides: list[Any] = lefts + rights  # an absent right is left, edits included, as face_arrays has it
-        vads: list[Any] = list(map(dict.get, sides, repeat("vad")))
-    except TypeError:
-        return None
-    if not (all(map(_PLAIN_FACE.issuperset, faces)) and all(map(_PLAIN_SIDE.issuperset, sides))):
-        return None
-    keywords = list(map(dict.get, sides, repeat("keyword")))
-    named = [i for i, keyword in enumerate(keywords) if keyword is not None]
-    if set(map(type, vads)) - {list, type(None)} or vads.count(None) != len(named):
-        return None  # a vad that is not a list, or a side with neither or both of vad and keyword
-    known: dict[str, tuple[float, float, float]] = {}
-    for i in named:
-        keyword = keywords[i]
-        if vads[i] is not None or type(keyword) is not str or not 0 < len(keyword) <= MAX_KEYWORD_CHARS:
-            return None
-        vad = known.get(keyword)
-        if vad is None:
-            try:
-                vad = known[keyword] = lexicon.lookup(keyword).vad
-            except UnknownKeyword:
-                return None
-        vads[i] = vad
-    if set(map(len, vads)) != {3}:
-        return None
-    # Sides of one field each (a vad or a keyword, the common case) have no edits: their columns stay 0.
-    edited = set(map(len, sides)) != {1}
-    names = ("dv", "da", "dd", "weight") if edited else ()
-    columns = [list(chain.from_iterable(vads))]
-    columns += [list(map(dict.get, faces, repeat(name), repeat(default))) for name, default in _PLAIN_SCALARS]
-    columns += [list(map(dict.get, sides, repeat(name), repeat(0.0))) for name in names]
-    if not set(map(type, chain.from_iterable(columns))) <= _NUMBERS:
-        return None
-    sources = list(map(dict.get, faces, repeat("symmetric_source"), repeat("left")))
-    if set(map(type, sources)) != {str} or not set(sources) <= _PLAIN_SOURCES:
+    plain = read_faces(faces, lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
+    if plain is None:
         return None
     n = len(faces)
-    rows = np.zeros((n, _ROW))  # the both-sides edits stay 0: no face here has any
-    try:
-        vad_rows = np.array(columns[0], dtype=np.float64).reshape(2, n, 3)
-        rows[:, _BASE] = vad_rows.transpose(1, 0, 2).reshape(n, 6)
-        rows[:, _INTER : _C + 1] = np.array(columns[1:4], dtype=np.float64).T
-        if edited:
-            edits = np.array(columns[4:], dtype=np.float64).reshape(4, 2, n)
-            rows[:, _DELTA] = edits[:3].transpose(2, 1, 0).reshape(n, 6)
-            rows[:, _WEIGHT] = edits[3].T
-    except OverflowError:  # an integer past the float range
-        return None
-    if not ((rows >= _LOW) & (rows <= _HIGH)).all():  # NaN and infinities fail too
-        return None
+    rows = np.zeros((n, _ROW))  # the both-sides edits stay 0, as Gather writes them for faces without any
+    rows[:, _BASE] = plain.sides[:, :, 0:3].reshape(n, 6)
+    rows[:, _DELTA] = plain.sides[:, :, 3:6].reshape(n, 6)
+    rows[:, _WEIGHT] = plain.sides[:, :, 6]
+    rows[:, _INTER : _C + 1] = plain.numbers
+    sources = plain.choices[0]
     groups: dict[GroupKey, np.ndarray] = {}
-    for source in set(sources):
-        groups[source, None] = np.flatnonzero([s == source for s in sources])
+    for source in SYMMETRIC_SOURCES:
+        if source in sources:
+            groups[source, None] = np.flatnonzero([s == source for s in sources])
     return Batch(rows, groups, [])
 
 

@@ -111,6 +111,37 @@ class AvatarState:
     regions: Regions4 = DEFAULT_REGIONS
     speaking: bool = False
 
+    @classmethod
+    def moving(
+        cls,
+        avatar_id: str,
+        start: float,
+        transition_s: float,
+        ease: int,
+        origin: np.ndarray,
+        target: np.ndarray,
+        expires: float,
+        regions: Regions4,
+        speaking: bool,
+    ) -> AvatarState:
+        """A transition's state, not yet written (rev 0, no flow): AvatarState(...) without the frozen dataclass's
+        per-field object.__setattr__ (a bulk write makes thousands). A test holds it equal to the constructor's."""
+        state = object.__new__(cls)
+        state.__dict__.update(
+            id=avatar_id,
+            rev=0,
+            start=start,
+            transition_s=transition_s,
+            ease=ease,
+            origin=origin,
+            target=target,
+            expires=expires,
+            flow=None,
+            regions=regions,
+            speaking=speaking,
+        )
+        return state
+
     def with_rev(self, rev: int) -> AvatarState:
         """This state as written at revision `rev` (a copy: states never change). What dataclasses.replace
         gives, without its re-validation of every field: the hub stamps whole bulk writes with it."""
