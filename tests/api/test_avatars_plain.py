@@ -7,11 +7,12 @@ import json
 from typing import Any
 
 import numpy as np
+import orjson
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asymface.api.avatars import parse_bulk, plain_bulk
+from asymface.api.avatars import bulk_answer, parse_bulk, plain_bulk
 from asymface.core.errors import AsymfaceError
 from asymface.core.lexicon import build_lexicon
 from asymface.stream.crowd import AvatarState
@@ -138,3 +139,18 @@ def test_a_moving_state_is_the_constructors() -> None:
     assert dataclasses.asdict(made).keys() == dataclasses.asdict(built).keys()
     with pytest.raises(dataclasses.FrozenInstanceError):
         made.rev = 3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("n", [0, 1, 3, 50])
+def test_the_bulk_answer_is_the_dict_orjson_writes(n: int) -> None:
+    origin = np.zeros(10)
+    states = [
+        AvatarState.moving(
+            f"a.{i}", 1797540450.711563 + i / 7, [0.0, 0.5, 3600.0][i % 3], 1, origin, origin, 9e9, (1.0,) * 4, False
+        ).with_rev(i + 1)
+        for i in range(n)
+    ]
+    if n:
+        states[-1] = dataclasses.replace(states[-1], start=float("inf"))  # "until": null
+    written = {s.id: {"rev": s.rev, "until": round(s.settle, 6) if np.isfinite(s.settle) else None} for s in states}
+    assert bulk_answer(states) == orjson.dumps({"avatars": written, "count": n})

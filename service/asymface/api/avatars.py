@@ -14,6 +14,7 @@ import math
 import re
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
+from itertools import chain, repeat
 from typing import Annotated, Any
 
 import numpy as np
@@ -351,6 +352,21 @@ def transitions(crowd: Crowd, targets: Sequence[tuple[str, Target]], now: float,
     return out
 
 
+def bulk_answer(stored: Sequence[AvatarState]) -> bytes:
+    """PUT /v1/avatars' answer, `{"avatars": {id: {"rev", "until"}}, "count": n}`, as orjson writes that dict,
+    without a dict per avatar: an id matches AVATAR_ID_PATTERN (no character to escape), and the revs and the
+    untils are each written by one orjson call over all of them, then cut at their commas."""
+    if not stored:
+        return b'{"avatars":{},"count":0}'
+    settles = [s.settle for s in stored]
+    untils = orjson.dumps([round_time(t) if math.isfinite(t) else None for t in settles])[1:-1].split(b",")
+    revs = orjson.dumps([s.rev for s in stored])[1:-1].split(b",")
+    ids = [s.id.encode() for s in stored]
+    p0, p1, p2, p3 = map(repeat, (b'"', b'":{"rev":', b',"until":', b"},"))
+    joined = b"".join(chain.from_iterable(zip(p0, ids, p1, revs, p2, untils, p3, strict=False)))  # endless repeats
+    return b'{"avatars":{' + joined[:-1] + b'},"count":%d}' % len(stored)
+
+
 def _inline_body(model: type[BaseModel]) -> dict[str, Any]:
     """`openapi_extra` of a body read by hand whose schema is not among openapi.install's body models: the
     schema inline; its parts ($defs: AvatarTarget and what it holds) are components already."""
@@ -539,10 +555,7 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
                 await asyncio.sleep(0)
             states += transitions(hub.crowd, targets[i : i + APPLY_SLICE], now, hub.ttl_s)
         stored = await hub.put_many(states)
-        written = {
-            s.id: {"rev": s.rev, "until": round_time(s.settle) if math.isfinite(s.settle) else None} for s in stored
-        }
-        return json({"avatars": written, "count": len(written)})
+        return Response(bulk_answer(stored), media_type="application/json")
 
     @api.get(
         "/v1/avatars",
