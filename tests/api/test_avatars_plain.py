@@ -18,6 +18,8 @@ from asymface.core.lexicon import build_lexicon
 from asymface.stream.crowd import AvatarState
 from asymface.stream.pose import Target
 
+from .test_faces_plain import FACE_FIELDS, side
+
 LEXICON = build_lexicon("")
 LIMIT = 1000
 
@@ -53,23 +55,10 @@ def body(avatars: dict[str, Any]) -> bytes:
     return json.dumps({"avatars": avatars}).encode()
 
 
-number = st.one_of(st.floats(-1, 1), st.integers(-1, 1), st.just(-0.0))
-side = st.builds(
-    lambda edits, given: {**edits, **given},
-    st.fixed_dictionaries({}, optional={"dv": st.floats(-2, 2), "da": st.integers(-2, 2), "weight": st.floats(-1, 3)}),
-    st.one_of(
-        st.lists(number, min_size=3, max_size=3).map(lambda v: {"vad": v}),
-        st.sampled_from(["happy", "Sad", "angry"]).map(lambda k: {"keyword": k}),
-    ),
-)
 target = st.fixed_dictionaries(
     {"left": side},
     optional={
-        "right": st.one_of(st.none(), side),
-        "bias": st.floats(-1, 1),
-        "inter_face": st.floats(-1, 1),
-        "bias_valence_weight": st.floats(0, 1),
-        "symmetric_source": st.sampled_from(["left", "mean", "right"]),
+        **FACE_FIELDS,
         "transition_s": st.one_of(st.floats(0, 3600), st.integers(0, 3600)),
         "ease": st.sampled_from(["linear", "smooth", "cubic", "step"]),
     },

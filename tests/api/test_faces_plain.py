@@ -64,16 +64,15 @@ side = st.builds(
     edits,
     st.one_of(vad.map(lambda v: {"vad": v}), keyword.map(lambda k: {"keyword": k})),
 )
-face = st.fixed_dictionaries(
-    {"left": side},
-    optional={
-        "right": st.one_of(st.none(), side),
-        "bias": st.floats(-1, 1),
-        "inter_face": st.floats(-1, 1),
-        "bias_valence_weight": st.floats(0, 1),
-        "symmetric_source": st.sampled_from(["left", "mean", "right"]),
-    },
-)
+#: The fields of a face beside its sides, as plain_batch reads them (test_avatars_plain adds its own).
+FACE_FIELDS = {
+    "right": st.one_of(st.none(), side),
+    "bias": st.floats(-1, 1),
+    "inter_face": st.floats(-1, 1),
+    "bias_valence_weight": st.floats(0, 1),
+    "symmetric_source": st.sampled_from(["left", "mean", "right"]),
+}
+face = st.fixed_dictionaries({"left": side}, optional=FACE_FIELDS)
 
 
 @settings(max_examples=150, deadline=None)

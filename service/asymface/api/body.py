@@ -28,22 +28,32 @@ async def parse(request: Request, model: type[M], limit: int) -> M:
 
 async def receive_body(scope: Scope, receive: Receive, limit: int) -> bytes:
     """`read` for a plain ASGI endpoint: the declared length checked first, then the same limit while reading."""
+    body, _, refusal = await read_upto(scope, receive, limit)
+    if refusal is not None:
+        raise BodyTooLarge(refusal)
+    return body
+
+
+async def read_upto(scope: Scope, receive: Receive, limit: int) -> tuple[bytes, bool, str | None]:
+    """(body, more, refusal): the body when it is within `limit` bytes (refusal None); else what was read of it,
+    whether more follows, and why it is refused (a declared Content-Length over the limit, nothing read then; or
+    more than `limit` bytes sent). The one reading of a body's limit, for receive_body and api/fast.py."""
     for name, value in scope["headers"]:
         if name == b"content-length":
             if value.isdigit() and int(value) > limit:
-                raise BodyTooLarge(f"the request body is {value.decode()} bytes; the limit is {limit}")
+                return b"", True, f"the request body is {value.decode()} bytes; the limit is {limit}"
             break
     chunks: list[bytes] = []
     size = 0
     while True:
         message = await receive()
         chunk = message.get("body", b"")
-        size += len(chunk)
-        if size > limit:
-            raise BodyTooLarge(f"the request body is over the limit of {limit} bytes")
         chunks.append(chunk)
-        if not message.get("more_body", False):
-            return chunks[0] if len(chunks) == 1 else b"".join(chunks)
+        size += len(chunk)
+        more = bool(message.get("more_body", False))
+        if size > limit or not more:
+            body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
+            return body, more, None if size <= limit else f"the request body is over the limit of {limit} bytes"
 
 
 def json_body(model: type[BaseModel]) -> dict[str, Any]:

@@ -27,7 +27,7 @@ from collections.abc import Awaitable, Callable, Iterable
 from fastapi.routing import APIRoute
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from .body import receive_body
+from .body import read_upto, receive_body
 from .hosts import Plain
 
 __all__ = ["JSON_HEADER", "Answer", "AsgiRoute", "FastPaths", "Memo"]
@@ -169,10 +169,10 @@ class FastPaths:
         stack: Callable[[Scope, Receive, Send], Awaitable[None]],
     ) -> None:
         """Answer a request `route` matched, or hand it to `stack` (the app's middleware) with its body replayed."""
-        body, more = b"", False
+        body, more, refusal = b"", False, None
         if route.body_limit is not None:
-            body, more = await _read_within(scope, receive, route.body_limit)
-        if not more:
+            body, more, refusal = await read_upto(scope, receive, route.body_limit)
+        if refusal is None:
             try:
                 out = route.answer(scope, body)
             except Exception:  # the stack answers it again and words the error
@@ -181,26 +181,6 @@ class FastPaths:
                 await route.respond(send, out, self.plain.headers)
                 return
         await stack(scope, _replay(body, more, receive), send)
-
-
-async def _read_within(scope: Scope, receive: Receive, limit: int) -> tuple[bytes, bool]:
-    """The body if it is within `limit` bytes, with more=False; else what was read, and more=True."""
-    for name, value in scope["headers"]:
-        if name == b"content-length":
-            if not value.isdigit() or int(value) > limit:
-                return b"", True  # the stack refuses it, having read it itself
-            break
-    chunks: list[bytes] = []
-    size = 0
-    while True:
-        message = await receive()
-        chunk = message.get("body", b"")
-        chunks.append(chunk)
-        size += len(chunk)
-        more = bool(message.get("more_body", False))
-        if size > limit or not more or message["type"] != "http.request":
-            body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
-            return body, more or size > limit or message["type"] != "http.request"
 
 
 def _replay(body: bytes, more: bool, receive: Receive) -> Receive:
