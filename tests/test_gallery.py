@@ -32,7 +32,7 @@ def test_main_writes_the_comparison_page_its_svgs_and_the_index(written: dict[st
     for name in ("table1.html", "table1.svg", "poles.svg", "overview.svg", "index.md"):
         assert name in written
     for sample in TABLE1_SAMPLES:
-        assert f"{gallery._slug(sample.name)}.svg" in written
+        assert f"{gallery.slug(sample.name)}.svg" in written
     index = written["index.md"]
     assert "](table1.html)" in index and "![Table 1 faces beside the model's](table1.svg)" in index
     for shot in gallery.SCREENSHOTS:
@@ -50,7 +50,7 @@ def test_each_pair_is_table1s_own_fpas_beside_the_models(sample: Sample, written
     assert table1 == sample.fpa
     _, predicted = compose(np.array([sample.vad, sample.vad]), PUBLISHED_BETA)
     np.testing.assert_allclose(model, predicted[0], atol=0.0)
-    slug = gallery._slug(sample.name)
+    slug = gallery.slug(sample.name)
     for tag, fpa in (("table1", table1), ("model", model)):
         # The same face fragment, ids and all, in the SVG grid and in the HTML page.
         fragment = render_face(face_geometry(fpa, fpa), id_prefix=f"{slug}-{tag}-")

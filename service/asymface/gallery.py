@@ -36,14 +36,15 @@ class Picture:
     bias: float = 0.0
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
+    """A sample's name as the gallery's file names and element ids spell it ("Very happy" -> "very-happy")."""
     return "-".join(text.lower().split())
 
 
 #: One symmetric face per Table 1 emotion, through Eq. 1 with the published beta (not Table 1's own
 #: hand-set intensities: the gallery shows what the service draws).
 EMOTIONS: tuple[Picture, ...] = tuple(
-    Picture(_slug(s.name), s.name, f"{s.name}, both sides, b = 0", s.name.lower(), s.name.lower())
+    Picture(slug(s.name), s.name, f"{s.name}, both sides, b = 0", s.name.lower(), s.name.lower())
     for s in TABLE1_SAMPLES
 )
 
@@ -160,7 +161,7 @@ def sample_pairs(samples: Sequence[Sample] = TABLE1_SAMPLES) -> tuple[Pair, ...]
     for sample in samples:
         (t_tag, t_label, _), (m_tag, m_label, _) = SOURCES
         table1, model = sample_faces(sample)
-        pairs.append(Pair(_slug(sample.name), sample.name, ((t_tag, t_label, table1), (m_tag, m_label, model))))
+        pairs.append(Pair(slug(sample.name), sample.name, ((t_tag, t_label, table1), (m_tag, m_label, model))))
     return tuple(pairs)
 
 

@@ -65,11 +65,11 @@ def test_the_page_draws_every_table1_pair_and_every_pole_with_nothing_but_itself
             figure = figures.nth(i)
             assert figure.locator("figcaption").inner_text() == sample.name
             for tag in ("table1", "model"):
-                face = figure.locator(f"#{gallery._slug(sample.name)}-{tag}-cell svg")
+                face = figure.locator(f"#{gallery.slug(sample.name)}-{tag}-cell svg")
                 box = face.bounding_box()
                 assert box is not None and box["width"] == pytest.approx(128, abs=1)
                 # The face is really drawn: its mouth corners have a size on screen, inside the face's box.
-                corner = face.locator(f"[id='{gallery._slug(sample.name)}-{tag}-mouth-corner-left']").bounding_box()
+                corner = face.locator(f"[id='{gallery.slug(sample.name)}-{tag}-mouth-corner-left']").bounding_box()
                 assert corner is not None and corner["width"] > 0
                 assert box["x"] < corner["x"] < box["x"] + box["width"]
                 assert box["y"] < corner["y"] < box["y"] + box["height"]
