@@ -123,7 +123,26 @@ assert HEADER.format == "<2sBBIdIHH"  # (the split above assumes this layout)
 
 def _header(seq: int, t: float, count: int, skipped: int) -> bytes:
     """A full binary frame's header (stream.frames.HEADER), flags 0, skipped saturating at 0xFFFF."""
-    return _HEADER_HEAD + _pack_header_tail(seq & 0xFFFFFFFF, t, count, FLOATS_PER_AVATAR, min(skipped, 0xFFFF))
+    # (A conditional, not min(): this runs once per client per tick.)
+    skipped = skipped if skipped < 0xFFFF else 0xFFFF
+    return _HEADER_HEAD + _pack_header_tail(seq & 0xFFFFFFFF, t, count, FLOATS_PER_AVATAR, skipped)
+
+
+#: Grid times already rounded (round_time(k / fps)), for steady(): a correctly rounded decimal round costs more than
+#: the rest of a resting tick, and every session on one grid rounds the same few times. Cleared when GRID_TIMES_KEPT
+#: are held; any thread may read it (a lost entry is only computed again).
+_GRID_TIMES: dict[float, float] = {}
+GRID_TIMES_KEPT = 64
+
+
+def _grid_time(raw: float) -> float:
+    """round_time(raw), remembered (see _GRID_TIMES)."""
+    t = _GRID_TIMES.get(raw)
+    if t is None:
+        if len(_GRID_TIMES) >= GRID_TIMES_KEPT:
+            _GRID_TIMES.clear()
+        t = _GRID_TIMES[raw] = round_time(raw)
+    return t
 
 
 class TooManySubscriptions(AsymfaceError):
@@ -648,7 +667,10 @@ class StreamSession:
         k = math.floor((now - t0) * fps)
         if k <= nxt:
             k = nxt
-        t = round_time(t0 + k / fps)
+        raw = t0 + k / fps
+        t = _GRID_TIMES.get(raw)
+        if t is None:
+            t = _grid_time(raw)
         if t < self._rest_from or self._rest_key != (self.crowd.version, self._own.version, self._epoch):
             return None
         if k > nxt:
