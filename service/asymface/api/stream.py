@@ -67,9 +67,10 @@ WIDE_SUBSCRIPTION = 4096
 
 #: The head of an unmasked, final, uncompressed server frame of n < 126 payload bytes, by opcode (text, binary).
 _SHORT_HEADS = {opcode: tuple(bytes((0x80 | opcode, n)) for n in range(126)) for opcode in (0x1, 0x2)}
+_SHORT_BINARY_HEADS = _SHORT_HEADS[0x2]  # (the tick path's, indexed by the payload's length)
 
 
-def _frame_head(opcode: int, n: int) -> bytes:
+def frame_head(opcode: int, n: int) -> bytes:
     """The head of one unmasked final frame of n payload bytes (RFC 6455 5.2), as websockets' Frame.serialize
     writes it for a server without extensions."""
     if n < 126:
@@ -188,7 +189,7 @@ class _Wire:
                 raise WebSocketDisconnect(1006, "the connection closed while a frame was being sent") from None
             proto.transport.write(b"".join(conn.data_to_send()))
         else:
-            proto.transport.write(_frame_head(0x1 if text else 0x2, len(data)) + data)
+            proto.transport.write(frame_head(0x1 if text else 0x2, len(data)) + data)
 
     def abandon(self, code: int, reason: str) -> None:
         """Queue a close frame (a client that reads on will see it) and abort the connection shortly after."""
@@ -210,9 +211,9 @@ class Streams:
 
     def __init__(self) -> None:
         self.offset = time.time() - time.monotonic()  # wall-clock timeline, monotonic ticks
-        self.ticker = Ticker()
+        self.ticker = Ticker(self.now)
         self.memo = FaceMemo()
-        self._alarms: dict[StreamSession, _Alarm] = {}  # the open sessions, each with its sending loop's alarm
+        self._alarms: dict[StreamSession, Alarm] = {}  # the open sessions, each with its sending loop's alarm
         # Who subscribes to what, so that a write asks only its avatars' sessions (see reindex).
         self._by_avatar: dict[str, set[StreamSession]] = {}
         self._indexed: dict[StreamSession, tuple[int, frozenset[str]]] = {}
@@ -221,6 +222,10 @@ class Streams:
         self._skipped = 0
         self.stalled = 0  # sessions closed because their client accepted no frame for the send timeout
         self.no_hello = 0  # sessions closed because no hello came in time
+
+    def now(self) -> float:
+        """The sessions' clock: time.monotonic() on the wall-clock timeline (see drive)."""
+        return time.monotonic() + self.offset
 
     def touched(self, ids: AbstractSet[str] | None) -> None:
         """The crowd's watcher: one clock read for every session, so all those a write wakes push the same t."""
@@ -274,9 +279,9 @@ class Streams:
     def open(self) -> KeysView[StreamSession]:
         return self._alarms.keys()
 
-    def opened(self, session: StreamSession) -> _Alarm:
+    def opened(self, session: StreamSession) -> Alarm:
         """Count `session` as open; returns the alarm that wakes its sending loop (touched() rings it on writes)."""
-        alarm = self._alarms[session] = _Alarm()
+        alarm = self._alarms[session] = Alarm()
         return alarm
 
     def closed(self, session: StreamSession) -> None:
@@ -310,7 +315,7 @@ def limits_of(settings: Settings) -> Limits:
     )
 
 
-class _Alarm:
+class Alarm:
     """The future the sending loop sleeps on; a timer or a received message resolves it.
 
     While the loop waits for a tick in the Ticker (`due`, the tick's time), `tick` may hold the loop's work for a
@@ -323,7 +328,7 @@ class _Alarm:
     def __init__(self) -> None:
         self.future: asyncio.Future[None] | None = None
         self.due: float | None = None  # the tick deadline this alarm waits for in the Ticker, if any
-        self.tick: Callable[[], bool] | None = None
+        self.tick: Callable[[], float | None] | None = None
 
     def ring(self) -> None:
         self.tick = None
@@ -332,23 +337,28 @@ class _Alarm:
             future.set_result(None)
 
 
+_Alarm = Alarm  # its former name, which tests/e2e/test_stream_tick_path.py still patches
+
+
 class Ticker:
     """Serves every session waiting for the same tick from one loop timer.
 
     Sessions tick on one grid (k / fps, stream.session), so at 60 Hz every 60 Hz session waits for the same
     deadline: one call_later per deadline instead of one per session saves a timer's set-up and cancel per
     frame. When it fires, each alarm's `tick` (the sending loop's work for a tick, done without resuming its
-    task: advance, write the frame, file the alarm for the next tick) runs in this one callback, as
-    websockets' broadcast() writes to every connection in one loop; an alarm without one, or whose tick()
-    declines (anything that must await: a frame job, fragments, a full buffer, a close), wakes its loop. An
-    alarm rung early (a message came) or filed again for another deadline has `due` no longer this deadline:
-    the tick passes over it (its loop waits on a timer or group of its own).
+    task: advance, write the frame) runs in this one callback, as websockets' broadcast() writes to every
+    connection in one loop, and returns the deadline of the session's next tick, for which the Ticker files the
+    alarm again; an alarm without one, or whose tick() declines (returns None: anything that must await, a frame
+    job, fragments, a full buffer, a close), wakes its loop. An alarm rung early (a message came) or filed again
+    for another deadline has `due` no longer this deadline: the tick passes over it (its loop waits on a timer or
+    group of its own). `clock`: the time deadlines are on.
     """
 
-    def __init__(self) -> None:
-        self._groups: dict[float, tuple[asyncio.AbstractEventLoop, list[_Alarm]]] = {}
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self._groups: dict[float, tuple[asyncio.AbstractEventLoop, list[Alarm]]] = {}
+        self._clock = clock
 
-    def wake(self, deadline: float, delay: float, alarm: _Alarm, loop: asyncio.AbstractEventLoop | None = None) -> None:
+    def wake(self, deadline: float, delay: float, alarm: Alarm, loop: asyncio.AbstractEventLoop | None = None) -> None:
         """File `alarm` for the tick at `deadline`, `delay` seconds from now. `loop`: the running loop, when the
         caller has it (asyncio.get_running_loop() costs a getpid() system call on Python 3.11)."""
         if loop is None:
@@ -361,21 +371,38 @@ class Ticker:
         group[1].append(alarm)
 
     def _fire(self, deadline: float) -> None:
-        _, alarms = self._groups.pop(deadline, (None, ()))
+        group = self._groups.pop(deadline, None)
+        if group is None:
+            return
+        loop, alarms = group
+        # The group the last served alarm went to: the sessions of one grid all go to the same next tick, so it is
+        # looked up (and its timer started) once per tick, not once per session.
+        filed_for, filed = None, alarms
         for alarm in alarms:
             if alarm.due != deadline:
                 continue  # woken early and filed again, or waiting otherwise now
             alarm.due = None
             tick = alarm.tick
-            if tick is None or not tick():
+            upcoming = None if tick is None else tick()
+            if upcoming is None:
                 alarm.ring()
+                continue
+            if upcoming != filed_for:
+                following = self._groups.get(upcoming)
+                if following is None or following[0] is not loop:
+                    # (At once when it is due already: a late loop still serves every session from one callback.)
+                    following = self._groups[upcoming] = (loop, [])
+                    loop.call_later(max(upcoming - self._clock(), 0.0), self._fire, upcoming)
+                filed_for, filed = upcoming, following[1]
+            alarm.due = upcoming
+            filed.append(alarm)
 
 
 async def drive(
     websocket: WebSocket,
     session: StreamSession,
     streams: Streams,
-    alarm: _Alarm,
+    alarm: Alarm,
     jobs: Offload,
     send_timeout_s: float,
 ) -> None:
@@ -470,13 +497,14 @@ async def drive(
     failed: list[BaseException] = []
     advance, next_deadline, steady = session.advance, session.next_deadline, session.steady
     wake = streams.ticker.wake
+    short_heads, state_open = _SHORT_BINARY_HEADS, State.OPEN  # (an Enum member's lookup costs a call on Python 3.11)
 
-    def tick() -> bool:
+    def tick() -> float | None:
         """The sending loop's work for one tick, done in the Ticker's callback instead of resuming the task (one
         task step less per client and tick): the same steps as one round of sending(), for the case where none
-        awaits, with the frame written as _Wire.write writes it. True when done and filed for the next tick
-        (at once when it is due already: a late loop still serves every session from one callback); False
-        (nothing sent, or the rest handed over) wakes the task, which goes on from there."""
+        awaits, with the frame written as _Wire.write writes it. The deadline of the next tick when done (the
+        Ticker files the alarm for it); None (nothing sent, or the rest handed over) wakes the task, which goes
+        on from there."""
         try:
             if (
                 gone
@@ -484,28 +512,26 @@ async def drive(
                 or proto.disconnected  # (_Wire.open, inline: this runs once per client per tick)
                 or proto.close_sent
                 or closing()
-                or conn.state is not State.OPEN
+                or conn.state is not state_open
             ):
-                return False  # the task waits for room (or times out), or sees the close
+                return None  # the task waits for room (or times out), or sees the close
             begun = clock()
             # The plain resting binary tick (most of a fan-out's) costs less through steady(); it declines
             # whenever advance() has more to do, flows included, so the banks are checked after it.
             frame = steady(begun + offset)
-            if frame is not None and len(frame) <= FRAGMENT_BYTES and not conn.extensions:
+            if frame is not None and (n := len(frame)) <= FRAGMENT_BYTES and not conn.extensions:
                 # Its one frame, framed here; no reply was queued (nothing to flush), and the next deadline is
                 # the next tick (steady()'s docstring): what the general path below would do, in fewer steps.
-                write(_frame_head(0x2, len(frame)) + frame)
-                now = clock()
-                if now - begun > LOOP_SHARE_FREE_S:  # (a big subscription's frame: its copy took the loop long)
-                    session.hold(begun + offset + (now - begun) * (1 + LOOP_SHARE_WAIT))
-                    return False
-                deadline = session.tick_deadline
-                wake(deadline, max(deadline - (now + offset), 0.0), alarm, loop)
-                return True
+                write((short_heads[n] if n < 126 else frame_head(0x2, n)) + frame)
+                spent = clock() - begun
+                if spent > LOOP_SHARE_FREE_S:  # (a big subscription's frame: its copy took the loop long)
+                    session.hold(begun + offset + spent * (1 + LOOP_SHARE_WAIT))
+                    return None
+                return session.tick_deadline
             if frame is not None:
                 messages: list[str | bytes | FrameJob | TextParts] = [frame]
             elif session.bank_jobs():
-                return False  # the task builds the banks off the loop first
+                return None  # the task builds the banks off the loop first
             else:
                 messages = advance(begun + offset)
             spent = clock() - begun
@@ -517,22 +543,21 @@ async def drive(
                     # (A message of at most FRAGMENT_BYTES is under SEND_PACE's 1 ms: no pacing hold after it.)
                     if not isinstance(message, (bytes, str)) or len(message) > FRAGMENT_BYTES:
                         handed.append(messages[i:])  # to await: the task sends it and the rest, in order
-                        return False
+                        return None
                     if raw and isinstance(message, bytes):
-                        write(_frame_head(0x2, len(message)) + message)
+                        write(frame_head(0x2, len(message)) + message)
                     else:
                         wire.write(message)
                 flushed.set()
             if session.close is not None:
-                return False
+                return None
             upcoming = next_deadline()
             if upcoming is None or upcoming != session.tick_deadline or not session.streaming:
-                return False  # another kind of deadline (held, idle, hello): the task's own timer
-            wake(upcoming, max(upcoming - (clock() + offset), 0.0), alarm, loop)
-            return True
+                return None  # another kind of deadline (held, idle, hello): the task's own timer
+            return upcoming
         except Exception as exc:  # the task raises it, as if it had met it itself
             failed.append(exc)
-            return False
+            return None
 
     if wire.protocol is not None and writable is not None:
         proto, writable_set = wire.protocol, writable.is_set
