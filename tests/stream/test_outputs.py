@@ -304,7 +304,7 @@ def test_the_private_avatar_takes_its_layering_from_set_and_play() -> None:
     (frame,) = of_type(messages(s, T0), "frame")
     assert frame["avatars"]["self"]["outputs"]["arkit"]["mouthSmileLeft"] == 0.0
     send(s, T0 + 0.05, type="play", flow={"left": [{"t": 0, "emotion": {"keyword": "happy"}}]}, speaking=True)
-    state = s._own.get("self")
+    state = s.own_state
     assert state is not None and state.regions == (1.0, 1.0, 0.0, 1.0) and state.speaking
 
 

@@ -361,6 +361,11 @@ class StreamSession:
         return self._subscribed
 
     @property
+    def own_state(self) -> AvatarState | None:
+        """The private avatar "self"'s state (set and play write it), or None while it does not exist."""
+        return self._own.get(SELF)
+
+    @property
     def epoch(self) -> int:
         """Changes whenever the subscription or the session's settings change (a hello)."""
         return self._epoch
