@@ -286,6 +286,58 @@ class StreamSession:
     sessions that compute the same ones at the same t (FaceMemo).
     """
 
+    # Slots, the resting tick's first (steady() reads them once per client per tick): a fan-out's thousands of
+    # sessions are each read once a tick between other work, and a few adjacent fields cost fewer cache misses
+    # than a 46-entry instance dict.
+    __slots__ = (  # noqa: RUF023  (in the order of their layout, the hot ones adjacent: see above)
+        "_outbox",
+        "close",
+        "_hello_by",
+        "_streaming",
+        "_due",
+        "_push",
+        "_rest_count",
+        "changes_only",
+        "crowd",
+        "_own",
+        "fps",
+        "_t0",
+        "_next",
+        "_held_until",
+        "_rest_from",
+        "_rest_key",
+        "_epoch",
+        "_pending_skips",
+        "skipped",
+        "_push_t",
+        "frames",
+        "_prev_t",
+        "_rest_payload",
+        "_memo",
+        "_memo_key",
+        "profiles",
+        "resolve",
+        "limits",
+        "_authorize",
+        "encoding",
+        "push",
+        "outputs",
+        "regions",
+        "speaking",
+        "hello_missed",
+        "_shared",
+        "_self",
+        "_subscribed",
+        "_pushed",
+        "_last",
+        "_active",
+        "_tokens",
+        "_token_t",
+        "_self_rev",
+        "_full",
+        "_gather_on_loop",
+    )
+
     def __init__(
         self,
         crowd: Crowd,
