@@ -39,13 +39,13 @@ async def _frames(ws: ClientConnection, encoding: str) -> list[str | bytes]:
 
 def test_the_ticker_writes_resting_frames_without_waking_each_sessions_loop(monkeypatch: pytest.MonkeyPatch) -> None:
     rings = [0]
-    ring = stream._Alarm.ring
+    ring = stream.Alarm.ring
 
-    def counted(self: stream._Alarm) -> None:
+    def counted(self: stream.Alarm) -> None:
         rings[0] += 1
         ring(self)
 
-    monkeypatch.setattr(stream._Alarm, "ring", counted)
+    monkeypatch.setattr(stream.Alarm, "ring", counted)
     port = free_port()
     server = uvicorn.Server(uvicorn.Config(create_app(Settings()), host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)

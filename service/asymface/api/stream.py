@@ -337,7 +337,6 @@ class Alarm:
             future.set_result(None)
 
 
-_Alarm = Alarm  # its former name, which tests/e2e/test_stream_tick_path.py still patches
 
 
 class Ticker:
