@@ -94,7 +94,7 @@ from starlette.websockets import WebSocketDisconnect
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # tests.support: the one free port, shared with the tests and bench/run.py
 
-from tests.support import HOST as HOST  # noqa: E402  (re-exported: soak.py takes them from here)
+from tests.support import HOST as HOST  # noqa: E402  (re-exported: soak.py takes it from here)
 from tests.support import free_port as free_port  # noqa: E402
 
 UVICORN = ("--loop", "uvloop", "--http", "httptools", "--no-access-log", "--log-level", "warning")
