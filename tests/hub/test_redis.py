@@ -13,7 +13,7 @@ import redis
 
 from asymface.hub import HubUnavailable, open_hub
 from asymface.hub.base import APPLY_SLICE
-from asymface.hub.redis import RedisHub
+from asymface.hub.redis import WRITTEN_KEPT, RedisHub
 from asymface.stream.crowd import TooManyAvatars
 from asymface.stream.records import decode_record
 from asymface.stream.views import View, evaluate
@@ -178,3 +178,19 @@ def test_a_bulk_write_past_the_limit_sends_nothing(redis_server: RedisServer) ->
             assert await hub.put_many(states[:2])
 
     run(main)
+
+
+def test_a_replica_knows_the_messages_of_its_own_applied_writes_once() -> None:
+    """RedisHub._own: a message whose rev this instance wrote and applied is recognised (not decoded) once;
+    any other message, or a malformed head, is decoded as before."""
+    hub = open_hub(BETA, redis_url="redis://127.0.0.1:1/0", prefix="t", ttl_s=60)  # never started
+    assert isinstance(hub, RedisHub)
+    assert not hub._own(b'{"rev":5,"id":"a"}')
+    hub._wrote(5)
+    assert not hub._own(b'{"rev":6,"id":"a"}') and not hub._own(b'{"id":"a","rev":5}') and not hub._own(b'{"rev":5}')
+    assert hub._own(b'{"rev":5,"id":"a"}\n{"rev":5,"id":"b"}')
+    assert not hub._own(b'{"rev":5,"id":"a"}')  # once
+    for rev in range(1000):
+        hub._wrote(rev)
+    assert len(hub._written) == WRITTEN_KEPT
+    assert hub._own(b'{"rev":999,"id":"a"}') and not hub._own(b'{"rev":0,"id":"a"}')

@@ -122,6 +122,8 @@ FIRST_BACKOFF_S = 0.05
 BATCH = 1000
 #: Seconds between expiry sweeps of the replica, and the pub/sub read timeout.
 SWEEP_S = 1.0
+#: Own revisions kept to recognise their messages (RedisHub._written).
+WRITTEN_KEPT = 256
 
 
 class RedisHub(Hub):
@@ -144,6 +146,10 @@ class RedisHub(Hub):
         # Redis' clock minus time.monotonic(), in µs: from the last reply, so never above the truth
         # (the reply left Redis before it arrived); the fences are computed from it.
         self._clock_offset_us = 0.0
+        # The revisions of this instance's own writes, applied to the crowd when their script answered: their
+        # messages, when the channel brings them back, would change nothing (every record is at a revision the
+        # crowd holds already), so they are not decoded. Bounded: an older one is just decoded and skipped.
+        self._written: dict[int, None] = {}
 
     def key(self, avatar_id: str) -> str:
         return f"{self._prefix}:avatar:{avatar_id}"
@@ -254,7 +260,8 @@ class RedisHub(Hub):
             while message is not None:
                 if message.get("type") == "message":
                     data: bytes = message["data"]
-                    lines = data.split(b"\n") if b"\n" in data else [data]  # a bulk write's records, or one
+                    own = self._own(data)  # applied when its script answered: nothing to decode
+                    lines = [] if own else data.split(b"\n") if b"\n" in data else [data]  # bulk records, or one
                     for n, line in enumerate(lines):
                         if n and n % APPLY_SLICE == 0:
                             # A bulk write's message: decoding tens of thousands of records at once would
@@ -311,7 +318,9 @@ class RedisHub(Hub):
         ttl_ms = max(1, round(self.ttl_s * 1000))
         record = encode_state(state, with_rev=False)
         rev = await self._run(client, _PUT, "write", self.key(state.id), self._rev_key, record, ttl_ms, self._channel)
-        return self._apply(state, rev)
+        stored = self._apply(state, rev)
+        self._wrote(rev)
+        return stored
 
     async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
         if not states:
@@ -327,7 +336,26 @@ class RedisHub(Hub):
         keys = [self.key(state.id) for state in states]
         args: list[EncodableT] = [self._rev_key, *keys, ttl_ms, self._channel, *records]
         rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1 + len(keys))
-        return await self._apply_many(states, rev)
+        stored = await self._apply_many(states, rev)
+        self._wrote(rev)
+        return stored
+
+    def _wrote(self, rev: int) -> None:
+        """Note a revision this instance wrote and applied (see _written)."""
+        if len(self._written) >= WRITTEN_KEPT:
+            del self._written[next(iter(self._written))]
+        self._written[rev] = None
+
+    def _own(self, data: bytes) -> bool:
+        """Whether a message is one of this instance's writes, applied already (and forget it: it comes once)."""
+        if not data.startswith(b'{"rev":') or not self._written:
+            return False
+        end = data.find(b",", 7)
+        head = data[7:end]
+        if end < 0 or not head.isdigit() or int(head) not in self._written:
+            return False
+        del self._written[int(head)]
+        return True
 
     async def delete(self, avatar_id: str) -> bool:
         client = self._ready_client()
