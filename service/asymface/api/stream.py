@@ -337,8 +337,6 @@ class Alarm:
             future.set_result(None)
 
 
-
-
 class Ticker:
     """Serves every session waiting for the same tick from one loop timer.
 
