@@ -3,8 +3,8 @@
 One home for each: a free 127.0.0.1 port (`free_port`), a poll with a deadline (`wait_for`), and one launcher
 of processes (`Process`), of which `RedisServer` and `Service` (the service under uvicorn, or `asymface serve`
 with `cli=True`) are the kinds; `serve()` is a Service as a context manager yielding its URL. Every wait is
-bounded, and a process that does not come up fails with its output. bench/ imports this module too, so it
-needs pytest only where a program is missing (`require_program`).
+bounded, and a process that does not come up fails with its output; `serve_in_thread` runs an app in this
+process. bench/ imports this module too, so it needs pytest only where a program is missing (`require_program`).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import httpx
 
@@ -234,3 +235,25 @@ def serve(env: Mapping[str, str] | None = None, *, port: int | None = None) -> I
         service.env = {**(service.env or {}), **(env or {})}
         with service:
             yield service.url
+
+
+@contextmanager
+def serve_in_thread(app: Any) -> Iterator[int]:
+    """`app` under uvicorn in a thread of this process, on a free 127.0.0.1 port: yields the port, then stops it.
+
+    For the tests that patch the service's code (a monkeypatch reaches no child process); the others use
+    `Service`."""
+    import threading
+
+    import uvicorn
+
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host=HOST, port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, 20, "uvicorn to start", 0.05)
+        yield port
+    finally:
+        server.should_exit = True
+        thread.join(10)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,7 +12,6 @@ from typing import Any
 
 import httpx
 import pytest
-import uvicorn
 import websockets
 from websockets.asyncio.client import ClientConnection, connect
 
@@ -21,7 +19,7 @@ from asymface.api import create_app, stream
 from asymface.settings import Settings
 from asymface.stream.frames import decode_binary
 
-from ..support import Service, free_port, wait_for
+from ..support import Service, serve_in_thread
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -141,12 +139,7 @@ def test_the_driver_reaches_uvicorns_websocket_protocol_for_writability_and_abor
         seen.append(self.protocol)
 
     monkeypatch.setattr(stream._Wire, "__init__", spy)
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(create_app(Settings()), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    try:
-        wait_for(lambda: server.started, 20, "uvicorn to start", 0.05)
+    with serve_in_thread(create_app(Settings())) as port:
 
         async def main() -> None:
             async with connect(f"ws://127.0.0.1:{port}/v1/stream") as ws:
@@ -154,9 +147,6 @@ def test_the_driver_reaches_uvicorns_websocket_protocol_for_writability_and_abor
                 assert (await _recv(ws))["type"] == "ready"
 
         asyncio.run(main())
-    finally:
-        server.should_exit = True
-        thread.join(10)
     assert len(seen) == 1 and seen[0] is not None and hasattr(seen[0], "writable"), seen
 
 

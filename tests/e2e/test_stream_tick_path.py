@@ -6,19 +6,17 @@ from __future__ import annotations
 
 import asyncio
 import json
-import threading
 
 import httpx
 import numpy as np
 import pytest
-import uvicorn
 from websockets.asyncio.client import ClientConnection, connect
 
 from asymface.api import create_app, stream
 from asymface.settings import Settings
 from asymface.stream.frames import decode_binary, encode_binary
 
-from ..support import free_port, wait_for
+from ..support import serve_in_thread
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -46,12 +44,7 @@ def test_the_ticker_writes_resting_frames_without_waking_each_sessions_loop(monk
         ring(self)
 
     monkeypatch.setattr(stream.Alarm, "ring", counted)
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(create_app(Settings()), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    try:
-        wait_for(lambda: server.started, 20, "uvicorn to start", 0.05)
+    with serve_in_thread(create_app(Settings())) as port:
         base = f"http://127.0.0.1:{port}"
         httpx.put(f"{base}/v1/avatars/a", json={"left": {"keyword": "happy"}, "transition_s": 0}, timeout=10)
         face = httpx.get(f"{base}/v1/avatars/a", timeout=10).json()
@@ -67,9 +60,6 @@ def test_the_ticker_writes_resting_frames_without_waking_each_sessions_loop(monk
 
         rings[0] = 0
         streams = asyncio.run(main())
-    finally:
-        server.should_exit = True
-        thread.join(10)
     expected = np.array([face["left"]["fpa"], face["right"]["fpa"]])
     for frames in streams[:BINARY_CLIENTS]:
         decoded = [decode_binary(m) for m in frames if isinstance(m, bytes)]
