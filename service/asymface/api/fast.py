@@ -143,7 +143,6 @@ class FastPaths:
                 if "{" in prefix or not name.endswith("}") or route.param_convertors[name[:-1]].regex != "[^/]+":
                     raise ValueError(f"{route.path!r}: only one trailing str parameter is served on the fast path")
                 self.prefixed[method, prefix] = (name[:-1], route)
-        self.prefixes = frozenset(prefix for _, prefix in self.prefixed)
 
     def route(self, scope: Scope) -> AsgiRoute | None:
         """The route that may answer an HTTP request without the stack (its path parameter put in the scope)."""

@@ -352,9 +352,10 @@ class RedisHub(Hub):
             return False
         end = data.find(b",", 7)
         head = data[7:end]
-        if end < 0 or not head.isdigit() or int(head) not in self._written:
+        rev = int(head) if end > 0 and head.isdigit() else None
+        if rev is None or rev not in self._written:
             return False
-        del self._written[int(head)]
+        del self._written[rev]
         return True
 
     async def delete(self, avatar_id: str) -> bool:
