@@ -30,6 +30,7 @@ __all__ = [
     "Plain",
     "allowed_hosts",
     "allowed_origins",
+    "cors_on",
     "install",
 ]
 
@@ -259,6 +260,11 @@ class HostGuard:
         await response(scope, receive, send)
 
 
+def cors_on(origins: frozenset[str] | None) -> bool:
+    """Whether install() puts CORS in: any origin (None) or a listed one; with none listed, the guard refuses."""
+    return origins is None or bool(origins)
+
+
 class Plain:
     """Whether an HTTP request passes the HostGuard and CORS untouched but for `headers` (fast.FastPaths skips
     them for those): a served Host, and no Origin header when CORS is on. Starlette's CORSMiddleware answers a
@@ -270,7 +276,7 @@ class Plain:
     def __init__(self, settings: Settings) -> None:
         hosts, origins = allowed_hosts(settings), allowed_origins(settings)
         self.guard = HostGuard(_unused, hosts, origins)
-        self.cors = origins is None or bool(origins)
+        self.cors = cors_on(origins)
         self.headers: list[tuple[bytes, bytes]] = [(b"vary", b"Origin")] if self.cors else []
 
     def __call__(self, scope: Scope) -> bool:
@@ -288,7 +294,7 @@ async def _unused(scope: Scope, receive: Receive, send: Send) -> None:  # pragma
 def install(app: FastAPI, settings: Settings) -> None:
     """Add CORS (when ASYMFACE_CORS_ORIGINS lists origins) and, in front of it, the HostGuard (unless both say `*`)."""
     hosts, origins = allowed_hosts(settings), allowed_origins(settings)
-    if origins is None or origins:
+    if cors_on(origins):
         app.add_middleware(
             Cors,
             allow_origins=["*"] if origins is None else sorted(origins),
