@@ -12,7 +12,10 @@ ticks run at advancing t on the 60 Hz grid. Per tick and state:
 - evaluate: stream.views.evaluate(views, t), the faces;
 - encode: stream.frames.FullFrames.frame of those faces (the session's full binary frame);
 - tick: StreamSession.advance(t), which is _frame(t) (evaluate + encode + header, or the reused rest
-  frame) plus the `ended` check: the real per-tick path of a session.
+  frame) plus the `ended` check, and the FrameJob it returns for a large binary frame run and finished here
+  (the driver runs it in a worker thread): the real per-tick work of a session;
+- loop: the part of that tick spent in advance() itself, which is what the event loop pays (for a large
+  moving subscription, reading the crowd; the faces and the encoding are the FrameJob's).
 Each is the median and p99 of wall-clock ms over the ticks, with the median's share of the 16.7 ms
 budget; `cpu` is the process CPU ms per tick of the tick loop, which exceeds the wall time when
 threads (OpenBLAS) work in parallel. For "flows", two more rows, each over --writes samples (cpu: their mean):
@@ -35,7 +38,7 @@ from asymface.core.samples import PUBLISHED_BETA
 from asymface.stream.crowd import AvatarState, Crowd
 from asymface.stream.frames import FullFrames
 from asymface.stream.pose import parse_target
-from asymface.stream.session import StreamSession
+from asymface.stream.session import FrameJob, StreamSession
 from asymface.stream.views import evaluate
 
 FPS = 60
@@ -83,8 +86,13 @@ def session_over(crowd: Crowd, ids: list[str]) -> StreamSession:
     s = StreamSession(crowd, _no_keywords, now=T0)
     s.receive('{"type":"hello","fps":60,"encoding":"binary"}', T0)
     s.receive('{"type":"subscribe","avatars":[' + ",".join(f'"{i}"' for i in ids) + "]}", T0)
-    s.advance(T0)
+    advance(s, T0)
     return s
+
+
+def advance(session: StreamSession, t: float) -> list[object]:
+    """session.advance(t) with every FrameJob run and finished here, as the driver does in a worker thread."""
+    return [session.finish(m, m.run()) if isinstance(m, FrameJob) else m for m in session.advance(t)]
 
 
 def timed(ticks: int, step: Callable[[float], object]) -> tuple[list[float], float]:
@@ -111,10 +119,21 @@ def measure(kind: str, n: int, ticks: int, writes: int = 30) -> dict[str, tuple[
     views = session._views()  # the session's own views: the same row and flow-bank caches as its ticks use
     full = FullFrames(len(ids))
     fpa = evaluate(views, T0)[1]
+    loop: list[float] = []
+
+    def tick(t: float) -> None:
+        start = time.perf_counter()
+        out = session.advance(t)
+        loop.append((time.perf_counter() - start) * 1e3)
+        for m in out:
+            if isinstance(m, FrameJob):
+                session.finish(m, m.run())
+
     parts = {
         "evaluate": timed(ticks, lambda t: evaluate(views, t)),
         "encode": timed(ticks, lambda t: full.frame(0, t, fpa)),  # the faces of t = T0, encoded
-        "tick": timed(ticks, session.advance),
+        "tick": timed(ticks, tick),
+        "loop": (loop, float("nan")),
     }
     assert session.skipped == 0, "the tick loop must land on the grid"
     if kind == "flows":
@@ -132,7 +151,7 @@ def flow_writes(
         fresh.receive('{"type":"hello","fps":60,"encoding":"binary"}', T0)
         fresh.receive('{"type":"subscribe","avatars":[' + ",".join(f'"{i}"' for i in ids) + "]}", T0)
         start = time.perf_counter()
-        assert fresh.advance(T0)
+        assert advance(fresh, T0)
         first.append((time.perf_counter() - start) * 1e3)
     rng = np.random.default_rng(2)
     after = []
@@ -152,9 +171,9 @@ def flow_writes(
         )
         crowd.upsert([AvatarState(**{**state.__dict__, "rev": old.rev + 1})])
         start = time.perf_counter()
-        assert session.advance(T0 + (tick + 1) / FPS), "a frame is due on every tick"
+        assert advance(session, T0 + (tick + 1) / FPS), "a frame is due on every tick"
         after.append((time.perf_counter() - start) * 1e3)
-        session.advance(T0 + (tick + 2) / FPS)  # a normal tick between writes
+        advance(session, T0 + (tick + 2) / FPS)  # a normal tick between writes
         tick += 2
     cpu = (time.process_time() - cpu0) * 1e3 / writes
     return {"subscribe": (first, float("nan")), "write": (after, cpu)}
@@ -178,7 +197,7 @@ def scaling(small: int, large: int, ticks: int, rounds: int, writes: int) -> Non
                 for _ in range(ticks):
                     tick += 1
                     start = time.thread_time()
-                    sessions[n].advance(T0 + tick / FPS)
+                    advance(sessions[n], T0 + tick / FPS)
                     per_tick.append((time.thread_time() - start) * 1e3)
                 ms[n].append(statistics.median(per_tick))
         a, b = statistics.median(ms[small]), statistics.median(ms[large])
@@ -190,7 +209,7 @@ def scaling(small: int, large: int, ticks: int, rounds: int, writes: int) -> Non
         )
     crowd, ids = populate(small, "flows")
     session = session_over(crowd, ids)
-    tick_ms, _ = timed(ticks, session.advance)
+    tick_ms, _ = timed(ticks, lambda t: advance(session, t))
     write_ms, _ = flow_writes(crowd, ids, session, writes)["write"]
     a, b = statistics.median(tick_ms), statistics.median(write_ms)
     print(

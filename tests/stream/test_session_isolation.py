@@ -18,7 +18,7 @@ from asymface.stream.protocol import CLOSE_POLICY
 from asymface.stream.session import INLINE_JSON_BYTES, FrameJob, Limits, StreamSession, TextParts
 from asymface.stream.views import View, evaluate
 
-from .helpers import Output, crowd, flow, resolve
+from .helpers import Output, Writer, crowd, flow, resolve
 
 T0 = 1_000_000.0
 
@@ -102,6 +102,66 @@ def test_a_large_json_frame_is_a_frame_job_whose_text_is_the_inline_frame(change
         jobs = [m for m in out if isinstance(m, FrameJob)]
         assert len(jobs) == 1
         assert finished(job_session, out) == finished(inline_session, inline_session.advance(t))
+
+
+def _flows_crowd(n: int, rest: bool = True) -> tuple[Crowd, Writer, list[str]]:
+    """n avatars written in order (consecutive rows): a third playing looping flows, a third moving for an hour,
+    a third at rest (without `rest`, moving too)."""
+    c, writer = crowd()
+    ids = [f"a{i}" for i in range(n)]
+    rng = np.random.default_rng(5)
+    for i, avatar_id in enumerate(ids):
+        v = rng.uniform(-1, 1, 6).round(3).tolist()
+        if i % 3 == 0:
+            keys = [{"t": 0, "emotion": {"vad": v[:3]}}, {"t": 1 + i % 4, "emotion": {"vad": v[3:]}}]
+            writer.play(avatar_id, flow({"left": keys, "loop": True}), T0 - 1)
+        else:
+            span = 3600 if i % 3 == 1 or not rest else 0
+            writer.set(avatar_id, parse_target({"left": {"vad": v[:3]}, "transition_s": span}, resolve), T0 - 10)
+    return c, writer, ids
+
+
+@pytest.mark.parametrize("kind", ["moving", "flows"])
+def test_a_large_binary_frame_is_a_frame_job_whose_bytes_are_the_inline_frame(kind: str) -> None:
+    if kind == "moving":
+        c, ids = _big_crowd(1500)
+    else:
+        c, _, ids = _flows_crowd(1500)
+    job_session, inline_session = paired(c, ids, "inline_binary_avatars", 10, "binary")
+    for t in (T0 + 0.01, T0 + 1.0, T0 + 2.5):
+        out = job_session.advance(t)
+        assert [m.binary for m in out if isinstance(m, FrameJob)] == [True]
+        assert finished(job_session, out) == finished(inline_session, inline_session.advance(t))
+
+
+@pytest.mark.parametrize("rest", [True, False], ids=["some_rest", "all_move"])
+def test_a_binary_frame_job_holds_the_crowd_as_advance_read_it_and_the_next_frame_shows_the_writes(rest: bool) -> None:
+    c, writer, ids = _flows_crowd(900, rest)
+    job_session, inline_session = paired(c, ids, "inline_binary_avatars", 10, "binary")
+    t = T0 + 0.01
+    out = job_session.advance(t)
+    expected = finished(inline_session, inline_session.advance(t))
+    # Writes between advance() and the job's run: a moving avatar's new state, settled before t (written in
+    # place in the crowd's rows, which the session's view reads as slices), and a new flow for a flow avatar
+    # (the common flow write, assigned into a view's bank in place: not into the bank the job samples).
+    writer.set("a1", parse_target({"left": {"vad": [0.9, 0.9, 0.9]}, "transition_s": 0}, resolve), t - 5)
+    keys = [{"t": 0, "emotion": {"vad": [-0.9, 0.5, 0.1]}}, {"t": 2, "emotion": {"vad": [0.3, -0.2, 0.8]}}]
+    writer.play("a0", flow({"left": keys, "loop": True}), t)
+    assert job_session.bank_jobs() == []  # a driver's bank refresh meanwhile: the lent bank is not written
+    assert finished(job_session, out) == expected
+    for later in (T0 + 1.0, T0 + 1.5):  # the writes show, in both sessions alike
+        frames = finished(job_session, job_session.advance(later))
+        assert frames == finished(inline_session, inline_session.advance(later))
+        (frame,) = (m for m in frames if isinstance(m, bytes))
+        assert frame != expected[-1]
+
+
+def test_a_large_binary_subscription_at_rest_is_no_frame_job() -> None:
+    c, ids = crowd()[0], [f"n{i}" for i in range(3000)]  # absent ids: neutral faces, all resting
+    job_session, inline_session = paired(c, ids, "inline_binary_avatars", 10, "binary")
+    out = job_session.advance(T0 + 0.01)
+    assert not [m for m in out if isinstance(m, FrameJob)]
+    assert out == inline_session.advance(T0 + 0.01)
 
 
 def test_a_resting_payload_over_the_inline_size_comes_as_text_parts_with_the_same_text() -> None:

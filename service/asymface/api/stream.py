@@ -5,8 +5,9 @@ feeds the session, and sends what advance() returns. What keeps one client from 
 - A frame is built only when the client's transport takes more (uvicorn's `writable`), so a client that
   stops reading holds at most the one frame in its transport buffer and skips ticks; one that accepts no
   frame for ASYMFACE_WS_SEND_TIMEOUT_S is closed with 1008 and its connection aborted (memory freed).
-- Large JSON frames are encoded in a worker thread (a FrameJob, see stream.session) and large client
-  messages parsed there; a session sending big frames is held for as long as its frame costs the loop.
+- Large JSON frames are encoded in a worker thread (a FrameJob, see stream.session), large moving binary
+  frames computed and encoded there, and large client messages parsed there; a session sending big frames
+  is held for as long as its frame costs the loop.
 - Replies go out before the next client message is read, so a reading client's burst never counts as
   unread replies, and a client that does not read stops being read.
 Under uvicorn's websockets-sansio protocol, frames are written straight to its transport, not as ASGI messages
@@ -50,9 +51,10 @@ log = logging.getLogger("asymface.stream")
 #: Client messages longer than this are parsed in a worker thread (a 100,000-id subscribe would hold the loop
 #: for tens of ms).
 INLINE_MESSAGE_CHARS = 1 << 16
-#: Bytes a second of frames one session may push through the event loop: after a frame of B bytes the
-#: session sends no other for B / SEND_PACE s. Encoding, framing and writing a frame copies it about three
-#: times on the loop, so 256 MB/s keeps a 35 MB frame's cost to a few percent of the loop's time.
+#: Bytes a second of frames one session may push through the event loop: the session sends no other frame
+#: within B / SEND_PACE s of starting one of B bytes (its FrameJob's time in a thread included). Encoding,
+#: framing and writing a frame copies it about three times on the loop, so 256 MB/s keeps a 35 MB frame's
+#: cost to a few percent of the loop's time.
 SEND_PACE = 256 * 1024 * 1024
 #: A session whose advance() took the loop longer than this (seconds) is held LOOP_SHARE_WAIT times as long.
 LOOP_SHARE_FREE_S = 0.002
@@ -463,6 +465,7 @@ async def drive(
 
     async def send_all(messages: list[str | bytes | FrameJob | TextParts]) -> None:
         for item in messages:
+            started = clock()  # a message's pace runs from here: a frame job's time in its thread counts in it
             if isinstance(item, FrameJob):
                 finished = session.finish(item, await jobs.run(item.run))
                 if finished is None:
@@ -487,7 +490,7 @@ async def drive(
                 except TimeoutError:
                     raise _Stalled from None
             if size > SEND_PACE // 1000:  # over 1 ms of pace: hold the session's next frame
-                session.hold(clock() + offset + size / SEND_PACE)
+                session.hold(started + offset + size / SEND_PACE)
 
     # What tick() could not send (a frame job, a message to fragment) and an error it met: the task's, on waking.
     handed: list[list[str | bytes | FrameJob | TextParts]] = []

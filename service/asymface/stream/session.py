@@ -43,6 +43,14 @@ Readings made here:
   as fragments of one text message, so the payload is never copied into a frame. Such a session spends
   its own ticks on its frames: the driver calls advance() again only after the frame is sent, and the
   ticks passed meanwhile count in `skipped`.
+- Large binary frames: a full binary frame of more than `Limits.inline_binary_avatars` avatars whose faces
+  move is computed outside advance() too. advance() reads the crowd (views.prepare: the inputs copied, the
+  flow banks brought up to date and lent) and returns a FrameJob whose run() computes the faces and encodes
+  the frame, in a worker thread; finish() returns the frame and keeps its records for the resting path.
+  So the loop pays for reading a 20,000-avatar crowd (about a millisecond), not for its faces. The job's
+  faces are those of the crowd as advance() read it, bit for bit what the frame would have held inline;
+  a write meanwhile shows in the next frame (its push). Such subscriptions are never memoized
+  (FaceMemo.MAX_IDS is far below the limit), so no other session waits for the job's faces.
 """
 
 from __future__ import annotations
@@ -95,7 +103,7 @@ from .protocol import (
     parse_message,
     server_message,
 )
-from .views import BankJob, View, evaluate
+from .views import BankJob, FaceWork, View, evaluate, prepare
 
 __all__ = [
     "EARLY_S",
@@ -172,16 +180,22 @@ class Limits:
     inline_json_avatars: int = 1000
     #: A FlowBank refresh that packs or copies more flows than this is built off the loop (bank_jobs).
     inline_bank_flows: int = 2000
+    #: Full binary frames of more avatars than this, some of them moving, are computed and encoded off the
+    #: loop (a FrameJob): ~0.2 ms of faces at 1,000 moving avatars, a few ms at 20,000.
+    inline_binary_avatars: int = 2000
 
 
 class FrameJob:
-    """A JSON frame to encode in a worker thread: run() there, then StreamSession.finish(job, result).
+    """A frame to build in a worker thread: run() there, then StreamSession.finish(job, result).
 
-    run() reads its own copies (ids, faces, outputs) and nothing the session may change meanwhile; a job
-    with `read_at` also reads the crowd's rest faces, and finish() drops it if the crowd changed since.
+    A JSON job's run() encodes the `avatars` object; a `binary` one's computes the faces and returns the whole
+    binary frame. run() reads its own copies (ids, faces, outputs, the crowd inputs of views.prepare) and
+    nothing the session may change meanwhile (the flow banks it samples are lent: `lent`, returned by
+    finish()); a job with `read_at` also reads the crowd's rest faces, and finish() drops it if the crowd
+    changed since.
     """
 
-    __slots__ = ("_build", "keep", "read_at", "seq", "skipped", "t")
+    __slots__ = ("_build", "binary", "keep", "lent", "read_at", "seq", "skipped", "t")
 
     def __init__(
         self,
@@ -191,9 +205,15 @@ class FrameJob:
         build: Callable[[], bytes],
         keep: tuple[tuple[int, int, int], float, int, tuple[str, ...] | None] | None = None,
         read_at: int | None = None,
+        *,
+        binary: bool = False,
+        lent: tuple[tuple[View, FlowBank], ...] = (),
     ) -> None:
         self.seq, self.t, self.skipped = seq, t, skipped
         self._build = build
+        self.binary = binary
+        #: (view, bank) pairs: the flow banks run() samples, lent by their views until finish()
+        self.lent = lent
         #: The crowd version at which run() reads the crowd itself (its rest faces); None: run() reads only
         #: the job's own copies. Such a job's frame holds only if the crowd did not change meanwhile.
         self.read_at = read_at
@@ -201,7 +221,7 @@ class FrameJob:
         self.keep = keep
 
     def run(self) -> bytes:
-        """The encoded `avatars` object (thread-safe)."""
+        """The encoded `avatars` object, or the binary frame (thread-safe)."""
         return self._build()
 
 
@@ -744,11 +764,19 @@ class StreamSession:
     def _views(self) -> list[View]:
         return [self._shared, self._self] if SELF in self._own else [self._shared]
 
-    def finish(self, job: FrameJob, payload: bytes) -> str | TextParts | None:
+    def finish(self, job: FrameJob, payload: bytes) -> str | bytes | TextParts | None:
         """The frame of a FrameJob, from job.run()'s payload; keeps the payload for the resting path if
         nothing changed meanwhile (the same subscription, encoding and crowd versions). None when the job
         read the crowd and the crowd changed meanwhile: its faces may mix two states, so nothing is sent
-        and the tick counts as skipped (the next advance computes the frame on the loop)."""
+        and the tick counts as skipped (the next advance computes the frame on the loop). A binary job's
+        payload is its frame."""
+        for view, bank in job.lent:
+            view.returned(bank)
+        if job.binary:
+            key, rest_from, count, _ = job.keep or ((-1, -1, -1), math.inf, 0, None)
+            if key == (self.crowd.version, self._own.version, self._epoch) and job.t >= rest_from:
+                self._keep(key, job.t, rest_from, payload[HEADER.size :], count)
+            return payload
         if job.read_at is not None and job.read_at != self.crowd.version:
             self.frames -= 1  # the seq is given to the next frame: this one never went out
             self._pending_skips += 1 + job.skipped
@@ -810,7 +838,14 @@ class StreamSession:
 
                 return FrameJob(seq, t, skipped, gather_and_encode, (key, still_from, len(ids), None), crowd.version)
             views = self._views()
-            fpa = self._faces(views, t)
+            if binary and not self.changes_only and sum(map(len, views)) > self.limits.inline_binary_avatars:
+                # (never memoized: FaceMemo.MAX_IDS is far below the limit)
+                work = prepare(views, t)
+                if work.moves:
+                    return self._binary_job(work, views, t, key, seq, skipped)
+                fpa = work.run()[1]  # a gather of rest faces: cheaper here than a job
+            else:
+                fpa = self._faces(views, t)
             n = len(fpa)
             index: np.ndarray | None = None  # None: a full frame
             plan = self.outputs
@@ -880,6 +915,28 @@ class StreamSession:
         self.frames += 1
         self._pending_skips = 0
         return _text_frame(seq, t, payload, skipped)
+
+    def _binary_job(
+        self, work: FaceWork, views: list[View], t: float, key: tuple[int, int, int], seq: int, skipped: int
+    ) -> FrameJob:
+        """The full binary frame at t as a FrameJob computing `work` (see the module's readings)."""
+        sampled = work.banks
+        lent = tuple((v, bank) for v in views if (bank := v.bank) is not None and any(b is bank for b in sampled))
+        for view, bank in lent:
+            view.lend(bank)
+        rest_from = max((v.settled_from() for v in views), default=-math.inf)
+        n = sum(map(len, views))
+        full = self._full
+        if full is None or full.count != n:
+            full = self._full = FullFrames(n)
+        self.frames += 1
+        self._pending_skips = 0
+        self._rest_key = None
+
+        def build() -> bytes:
+            return full.frame(seq, t, work.run()[1], skipped=skipped)
+
+        return FrameJob(seq, t, skipped, build, (key, rest_from, n, None), binary=True, lent=lent)
 
     def _still_from(self, t: float) -> float | None:
         """When the next full JSON frame is a large gather of rest faces only (no outputs, no changes_only, no

@@ -33,7 +33,7 @@ from .pose import POSE_SIZE, blend, ease_weight, faces
 if TYPE_CHECKING:
     from .crowd import AvatarState, Crowd
 
-__all__ = ["IN_PLACE_FLOWS", "BankJob", "View", "evaluate"]
+__all__ = ["IN_PLACE_FLOWS", "BankJob", "FaceWork", "PoseWork", "View", "evaluate", "prepare"]
 
 
 #: A view's FlowBank takes up to this many changed flows in place (View._assign_in_place); more make a new bank.
@@ -121,23 +121,41 @@ class View:
 
         Column-major (a (10, K) array seen as (K, 10)) so that stream.pose.faces loops over the avatars.
         """
+        return self.pose_work(t, at, own=False).run()
+
+    def pose_work(self, t: float, at: np.ndarray | None = None, *, own: bool = True) -> PoseWork:
+        """poses(t, at) as work for later: what it reads of the crowd is read now, what it computes is left to
+        PoseWork.run(), which may run in a worker thread (stream.session's binary FrameJob) while the loop
+        goes on writing the crowd.
+
+        With `own`, every array the work keeps is its own copy (a take of consecutive rows is a slice of the
+        crowd's arrays, which a write changes in place); without it (the work runs at once), slices are kept.
+        The view's FlowBank is brought up to date here, and the work samples it in run(): the caller must
+        not let the bank be assigned in place meanwhile (lend() it; the session's next frame waits for this one).
+        """
         c = self.crowd
         target = self.take(c.target, at)
         dest = np.empty((POSE_SIZE, len(target))).T  # a copy (flows write into it, then the blend), column-major
         dest[...] = target
-        if c.flow_count:
-            self._flows_into(dest, at, t)
-        span = self.take(c.span, at)
-        since = t - self.take(c.start, at)
-        spans = span > 0.0
-        ratio = since / np.where(spans, span, 1.0)
-        np.minimum(ratio, 1.0, out=ratio)  # np.clip's bits, from two ufuncs (np.clip costs more for a few rows)
-        np.maximum(ratio, 0.0, out=ratio)
-        u = np.where(spans, ratio, since >= 0.0)
-        w = ease_weight(self.take(c.ease, at), u.astype(np.float64))
-        return blend(self.take(c.origin, at), dest, w, out=dest)
+        flows = self._flow_plan(at, t) if c.flow_count else None
+        span, start, ease, origin = (self.take(a, at) for a in (c.span, c.start, c.ease, c.origin))
+        if own and self._slice is not None and at is None:  # slices of the crowd's arrays: copies of them
+            span, start, ease, origin = (a.copy(order="K") for a in (span, start, ease, origin))
+        return PoseWork(t, dest, flows, span, start, ease, origin)
 
-    def _flows_into(self, dest: np.ndarray, at: np.ndarray | None, t: float) -> None:
+    def lend(self, bank: FlowBank | None) -> None:
+        """Keep `bank` from being assigned in place while a PoseWork samples it in a thread (until returned)."""
+        if bank is not None and self._lent is None:
+            self._lent = bank
+
+    def returned(self, bank: FlowBank | None) -> None:
+        """The PoseWork that sampled `bank` is done (see lend)."""
+        if bank is not None and self._lent is bank:
+            self._lent = None
+
+    def _flow_plan(self, at: np.ndarray | None, t: float) -> _FlowPlan | None:
+        """What the work samples of the view's FlowBank for positions `at` at t (None: no requested avatar
+        plays a flow). Brings the bank up to date first."""
         c = self.crowd
         rows = self.rows
         key = (c.generation, c.flows_generation)
@@ -145,8 +163,10 @@ class View:
             self._update_bank(rows)
             self._bank_key = key
         if self._bank is None:
-            return
+            return None
         every = at is None and self._flow_at.size == len(self._ids)
+        k: np.ndarray | None = None
+        hit: np.ndarray | None = None
         if not every:
             pos = np.arange(len(self._ids)) if at is None else at
             # Column of each requested position in the bank, -1 for avatars without a flow.
@@ -154,22 +174,10 @@ class View:
             col = np.minimum(col, len(self._flow_at) - 1)
             hit = self._flow_at[col] == pos
             if not hit.any():
-                return
+                return None
             every = pos.size == self._flow_at.size and bool(hit.all())
-        s = self._bank.sample((t - self._flow_start)[None, :])
-        if every:
-            # Every requested avatar plays a flow, in bank order (pos is sorted): write the sample as it is
-            # (the sample's layout is the poses': six runs of avatars, copied as they are).
-            dest[:, 0:6].reshape(-1, 2, 3)[...] = s.vad[0]
-            dest[:, 6] = s.inter_face[0]
-            dest[:, 7] = s.bias[0]
-            return
-        k = col[hit]
-        d = dest[hit]
-        d[:, 0:6] = s.vad[0, k].reshape(-1, 6)
-        d[:, 6] = s.inter_face[0, k]
-        d[:, 7] = s.bias[0, k]
-        dest[hit] = d
+            k = col[hit]
+        return _FlowPlan(self._bank, (t - self._flow_start)[None, :], None if every else hit, k)
 
     def _update_bank(self, rows: np.ndarray) -> None:
         """Bring the bank to the crowd's flows at `rows`, reusing the columns whose (position, serial) held."""
@@ -262,6 +270,75 @@ class View:
         self._flow_at, self._flow_serial, self._flow_start = job.at, job.serial, job.start
 
 
+class _FlowPlan:
+    """The flow part of a PoseWork: the bank, the times to sample it at, and (unless every avatar plays a flow,
+    in bank order) the poses that do (`hit`) and their bank columns (`k`)."""
+
+    __slots__ = ("bank", "hit", "k", "since")
+
+    def __init__(self, bank: FlowBank, since: np.ndarray, hit: np.ndarray | None, k: np.ndarray | None) -> None:
+        self.bank, self.since, self.hit, self.k = bank, since, hit, k
+
+
+class PoseWork:
+    """View.poses at t, its crowd inputs read (View.pose_work): run() computes the poses from them alone and
+    the FlowBank it holds, so it may run in a worker thread."""
+
+    __slots__ = ("_dest", "_ease", "_origin", "_span", "_start", "flows", "t")
+
+    def __init__(
+        self,
+        t: float,
+        dest: np.ndarray,
+        flows: _FlowPlan | None,
+        span: np.ndarray,
+        start: np.ndarray,
+        ease: np.ndarray,
+        origin: np.ndarray,
+    ) -> None:
+        self.t, self._dest, self.flows = t, dest, flows
+        self._span, self._start, self._ease, self._origin = span, start, ease, origin
+
+    @property
+    def bank(self) -> FlowBank | None:
+        """The FlowBank run() samples, if any."""
+        return None if self.flows is None else self.flows.bank
+
+    def run(self) -> np.ndarray:
+        """The (K, 10) column-major poses (see View.poses); call once (the poses are blended into its copy)."""
+        dest, t = self._dest, self.t
+        if self.flows is not None:
+            _sample_into(dest, self.flows)
+        span = self._span
+        since = t - self._start
+        spans = span > 0.0
+        ratio = since / np.where(spans, span, 1.0)
+        np.minimum(ratio, 1.0, out=ratio)  # np.clip's bits, from two ufuncs (np.clip costs more for a few rows)
+        np.maximum(ratio, 0.0, out=ratio)
+        u = np.where(spans, ratio, since >= 0.0)
+        w = ease_weight(self._ease, u.astype(np.float64))
+        return blend(self._origin, dest, w, out=dest)
+
+
+def _sample_into(dest: np.ndarray, plan: _FlowPlan) -> None:
+    """The flow avatars' poses of `plan`, sampled from its bank, written into the (K, 10) poses `dest`."""
+    s = plan.bank.sample(plan.since)
+    if plan.hit is None:
+        # Every requested avatar plays a flow, in bank order (pos is sorted): write the sample as it is
+        # (the sample's layout is the poses': six runs of avatars, copied as they are).
+        dest[:, 0:6].reshape(-1, 2, 3)[...] = s.vad[0]
+        dest[:, 6] = s.inter_face[0]
+        dest[:, 7] = s.bias[0]
+        return
+    k, hit = plan.k, plan.hit
+    assert k is not None
+    d = dest[hit]
+    d[:, 0:6] = s.vad[0, k].reshape(-1, 6)
+    d[:, 6] = s.inter_face[0, k]
+    d[:, 7] = s.bias[0, k]
+    dest[hit] = d
+
+
 class BankJob:
     """A view's FlowBank brought up to date, as data: run() (thread-safe: it reads only the flows and the old
     bank, which never change) makes the bank; View.install takes it. `size` is the flows it packs or copies."""
@@ -295,33 +372,75 @@ def evaluate(views: Sequence[View], t: float) -> tuple[np.ndarray, np.ndarray]:
     """Faces at t of all views' avatars, concatenated in order: vad (S, 2, 3), fpa (S, 2, 12) float64.
 
     Settled avatars come from their crowd's cache; the moving ones of every view go through one
-    stream.pose.faces (one compose) call. All views must use the same beta. Returns new arrays.
+    stream.pose.faces call. All views must use the same beta. Returns new arrays.
     """
+    return prepare(views, t, own=False).run()
+
+
+def prepare(views: Sequence[View], t: float, *, own: bool = True) -> FaceWork:
+    """evaluate(views, t) as work for later (a worker thread): the crowds are read now, FaceWork.run() computes
+    the same faces, bit for bit, from what was read. With `own` (the default), nothing it keeps is a view
+    into a crowd's arrays (see View.pose_work), so writes meanwhile do not reach it."""
     total = sum(len(view) for view in views)
     if not views or not total:
-        return np.zeros((0, 2, 3)), np.zeros((0, 2, 12))
+        return FaceWork(views[0].crowd.beta if views else None, [], None, None)
     moving: list[np.ndarray] = []
-    poses: list[np.ndarray] = []
+    poses: list[PoseWork] = []
     all_moving = True
     offset = 0
     for view in views:
         at = np.flatnonzero(view.take(view.crowd.settle) > t)
         if at.size == len(view):
-            poses.append(view.poses(t))
+            poses.append(view.pose_work(t, own=own))
         else:
             all_moving = False
             if at.size:
-                poses.append(view.poses(t, at))
+                poses.append(view.pose_work(t, at, own=own))
         moving.append(at + offset)
         offset += len(view)
     if all_moving:
         # Every avatar moves (a crowd mid-transition): the faces are the output, no cache gathered.
-        return faces(poses[0] if len(poses) == 1 else np.concatenate(poses), views[0].crowd.beta)
-    vad, fpa = _gathered(views, "rest_vad"), _gathered(views, "rest_fpa")
-    if poses:
-        where = np.concatenate(moving)
-        vad[where], fpa[where] = faces(np.concatenate(poses), views[0].crowd.beta)
-    return vad, fpa
+        return FaceWork(views[0].crowd.beta, poses, None, None)
+    rest = (_gathered(views, "rest_vad"), _gathered(views, "rest_fpa"))
+    return FaceWork(views[0].crowd.beta, poses, np.concatenate(moving), rest)
+
+
+class FaceWork:
+    """evaluate()'s faces, their inputs read (prepare): run() computes them, in any thread, once."""
+
+    __slots__ = ("_beta", "_poses", "_rest", "_where")
+
+    def __init__(
+        self,
+        beta: np.ndarray | None,
+        poses: list[PoseWork],
+        where: np.ndarray | None,
+        rest: tuple[np.ndarray, np.ndarray] | None,
+    ) -> None:
+        self._beta, self._poses, self._where, self._rest = beta, poses, where, rest
+
+    @property
+    def moves(self) -> bool:
+        """Whether any face is computed (else run() is a gather of rest faces)."""
+        return bool(self._poses)
+
+    @property
+    def banks(self) -> list[FlowBank]:
+        """The FlowBanks run() samples (see View.lend)."""
+        return [bank for work in self._poses if (bank := work.bank) is not None]
+
+    def run(self) -> tuple[np.ndarray, np.ndarray]:
+        """vad (S, 2, 3), fpa (S, 2, 12) float64: evaluate()'s answer."""
+        if self._beta is None or (not self._poses and self._rest is None):
+            return np.zeros((0, 2, 3)), np.zeros((0, 2, 12))
+        poses = [work.run() for work in self._poses]
+        if self._rest is None:
+            return faces(poses[0] if len(poses) == 1 else np.concatenate(poses), self._beta)
+        vad, fpa = self._rest
+        if poses:
+            where = self._where
+            vad[where], fpa[where] = faces(np.concatenate(poses), self._beta)
+        return vad, fpa
 
 
 def _gathered(views: Sequence[View], name: str) -> np.ndarray:
