@@ -13,7 +13,17 @@ from asymface.core.asymmetry import compose
 from asymface.core.errors import InvalidParameter, InvalidVad, UnknownKeyword
 from asymface.core.flows import EASES
 from asymface.core.parts import ASYMMETRIC, FPA_HIGH, FPA_LOW, SYMMETRIC
-from asymface.stream.pose import FACES_BLOCK, NEUTRAL_POSE, POSE_SIZE, blend, ease_weight, faces, parse_target
+from asymface.stream.frames import FullFrames, encode_binary
+from asymface.stream.pose import (
+    BLEND_BLOCK,
+    FACES_BLOCK,
+    NEUTRAL_POSE,
+    POSE_SIZE,
+    blend,
+    ease_weight,
+    faces,
+    parse_target,
+)
 
 from .helpers import BETA, resolve
 
@@ -211,3 +221,71 @@ def test_right_defaults_to_left_and_none_counts_as_absent() -> None:
     t = parse_target({"left": {"keyword": "sad"}, "right": None, "bias": None, "ease": None}, resolve)
     np.testing.assert_array_equal(t.pose[0:3], t.pose[3:6])
     assert t.pose[7] == 0.0 and t.transition_s == 0.5 and EASES[t.ease] == "smooth"
+
+
+def _crowd_poses(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n poses (n, 10) row-major over every range a pose takes, some of them exactly on the bounds."""
+    rows = np.empty((n, POSE_SIZE))
+    rows[:, 0:6] = rng.uniform(-1.3, 1.3, (n, 6))
+    rows[:, 6] = rng.uniform(-1, 1, n)
+    rows[:, 7] = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(-1, 1, n))
+    rows[:, 8] = rng.uniform(0, 1, n)
+    rows[:, 9] = np.where(rng.random(n) < 0.5, 0.0, rng.choice([0.5, 1.0, 0.25], n))
+    edge = rng.random((n, 6)) < 0.05
+    rows[:, 0:6][edge] = rng.choice([-1.0, 0.0, 1.0, 1e-300, -1e-300], int(edge.sum()))
+    return rows
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    st.integers(1, 3 * FACES_BLOCK),
+    st.integers(0, 2**32 - 1),
+    st.booleans(),
+)
+def test_faces_into_float32_are_the_float64_faces_cast_bit_for_bit(n: int, seed: int, column_major: bool) -> None:
+    rows = _crowd_poses(np.random.default_rng(seed), n)
+    pose = np.asfortranarray(rows) if column_major else rows
+    want_vad, want_fpa = faces(pose, BETA)
+    full = FullFrames(n)  # the records' float32 faces: strides (100, 48, 4), as a binary frame holds them
+    vad, fpa = faces(pose, BETA, fpa32=full.fpa)
+    assert fpa is full.fpa
+    assert np.array_equal(want_fpa.astype(np.float32).view(np.uint32), full.fpa.view(np.uint32))
+    np.testing.assert_array_equal(vad, want_vad)
+    # The frame of the faces written in place is the frame of the float64 faces.
+    assert full.frame(3, 1.5) == encode_binary(3, 1.5, np.arange(n), want_fpa) == FullFrames(n).frame(3, 1.5, want_fpa)
+
+
+@pytest.mark.parametrize("n", [1, FACES_BLOCK - 1, FACES_BLOCK, FACES_BLOCK + 1, 2 * FACES_BLOCK + 123])
+def test_faces_into_a_contiguous_float32_array_at_block_edges(n: int) -> None:
+    pose = np.asfortranarray(_crowd_poses(np.random.default_rng(n), n))
+    out = np.full((n, 2, 12), np.nan, dtype=np.float32)
+    faces(pose, BETA, fpa32=out)
+    np.testing.assert_array_equal(out, faces(pose, BETA)[1].astype(np.float32))
+
+
+@pytest.mark.parametrize(
+    "out",
+    [np.zeros((5, 2, 12)), np.zeros((4, 2, 12), dtype=np.float32), np.zeros((5, 24), dtype=np.float32)],
+    ids=["float64", "too-few", "flat"],
+)
+def test_faces_into_a_wrong_array_names_it(out: np.ndarray) -> None:
+    with pytest.raises(ValueError, match=r"fpa32 must be \(5, 2, 12\) float32"):
+        faces(np.zeros((5, POSE_SIZE)), BETA, fpa32=out)
+
+
+@pytest.mark.parametrize("n", [BLEND_BLOCK - 1, BLEND_BLOCK + 1, 2 * BLEND_BLOCK + 77])
+@pytest.mark.parametrize("in_place", [True, False])
+def test_a_crowd_blended_in_blocks_is_the_whole_formula_bit_for_bit(n: int, in_place: bool) -> None:
+    rng = np.random.default_rng(n)
+    a = np.asfortranarray(_crowd_poses(rng, n))
+    b = np.asfortranarray(_crowd_poses(rng, n))
+    w = np.where(rng.random(n) < 0.1, rng.choice([0.0, 1.0], n), rng.random(n))
+    want = b * w[:, None] + a * (1.0 - w[:, None])
+    before_a, before_b = a.copy(), b.copy()
+    out = b if in_place else None
+    got = blend(a, b, w, out=out)
+    assert np.array_equal(got, want) and got.flags.f_contiguous
+    assert (got is b) == in_place
+    np.testing.assert_array_equal(a, before_a)
+    if not in_place:
+        np.testing.assert_array_equal(b, before_b)

@@ -114,9 +114,13 @@ class FullFrames:
         self._data = _buffer(count)
         self._records = _records(self._data)
         self._records["index"] = np.arange(count)
+        #: (count, 2, 12) float32, the records' faces (strides 100, 48, 4): stream.pose.faces(..., fpa32=) writes
+        #: a crowd's faces straight in here, and frame(seq, t) then encodes them as they are.
+        self.fpa: np.ndarray = self._records["fpa"].reshape(count, 2, FLOATS_PER_AVATAR // 2)
 
-    def frame(self, seq: int, t: float, fpa: np.ndarray, *, skipped: int = 0) -> bytes:
-        """The frame of fpa (count, 24) or (count, 2, 12), any float and layout, flags 0."""
+    def frame(self, seq: int, t: float, fpa: np.ndarray | None = None, *, skipped: int = 0) -> bytes:
+        """The frame of fpa (count, 24) or (count, 2, 12), any float and layout, flags 0; without fpa, the frame
+        of the faces written into `self.fpa` since (the previous frame's, if none were)."""
         return _finish(self._data, self._records, seq, t, fpa, 0, skipped)
 
 
@@ -130,10 +134,11 @@ def _records(data: np.ndarray) -> np.ndarray:
 
 
 def _finish(
-    data: np.ndarray, records: np.ndarray, seq: int, t: float, fpa: np.ndarray, flags: int, skipped: int
+    data: np.ndarray, records: np.ndarray, seq: int, t: float, fpa: np.ndarray | None, flags: int, skipped: int
 ) -> bytes:
-    # One cast-and-copy pass straight into the records, whatever the layout of `fpa` (evaluate's is column-major).
-    records["fpa"].reshape(np.shape(fpa))[...] = fpa
+    if fpa is not None:
+        # One cast-and-copy pass straight into the records, whatever the layout of `fpa` (evaluate's: column-major).
+        records["fpa"].reshape(np.shape(fpa))[...] = fpa
     HEADER.pack_into(
         data.data,  # the buffer as a memoryview
         0,

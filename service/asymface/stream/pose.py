@@ -54,6 +54,7 @@ from ..core.parts import SYMMETRIC
 from .outputs import Regions4, parse_regions
 
 __all__ = [
+    "BLEND_BLOCK",
     "DEFAULT_TRANSITION_S",
     "FACES_BLOCK",
     "MAX_TRANSITION_S",
@@ -110,18 +111,47 @@ def ease_weight(code: np.ndarray, u: np.ndarray) -> np.ndarray:
     return w
 
 
+#: Padding of column-major scratch rows (of blend and faces with fpa32), in float64s: rows of a power of two of
+#: floats (FACES_BLOCK's are 32 KiB) start at the same offset modulo 4 KiB, and the rows one pass reads side by
+#: side then evict each other from the cache sets (a block's cast into float32 records cost three times as much).
+_SCRATCH_PAD = 8
+
+#: Poses per step when blend() is given a crowd: the block's product a * (1 - w) (0.6 MB) stays in a core's cache
+#: until it is added.
+BLEND_BLOCK = 8192
+
+
 def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     """a * (1 - w) + b * w on (..., 10) poses with w (...): exact at w = 0 and w = 1.
 
     The result has b's memory layout (a crowd's poses come column-major from View.poses, see faces). `out`
-    (which may be b itself, as View.poses passes its own copy) receives it; else it is a new array.
+    (which may be b itself, as View.poses passes its own copy) receives it; else it is a new array. A crowd
+    (N, 10) longer than BLEND_BLOCK is blended block by block, the same bits.
     """
     ww = w[..., None]
     if out is None:
         out = np.empty_like(b, shape=np.broadcast_shapes(a.shape, b.shape, ww.shape))
+    if out.ndim == 2 and len(out) > BLEND_BLOCK and a.shape == b.shape == out.shape and w.shape == out.shape[:1]:
+        # A crowd, block by block: the product of the whole crowd (8 MB at 100,000) went to main memory and back.
+        size = BLEND_BLOCK
+        if out.flags.c_contiguous:
+            scratch = np.empty((size, out.shape[1]))
+        else:  # column-major, its rows padded (see _SCRATCH_PAD)
+            scratch = np.empty((out.shape[1], size + _SCRATCH_PAD))[:, :size].T
+        for lo in range(0, len(out), BLEND_BLOCK):
+            block = slice(lo, lo + BLEND_BLOCK)
+            _blend_into(a[block], b[block], ww[block], out[block], scratch[: len(ww[block])])
+        return out
+    return _blend_into(a, b, ww, out, None)
+
+
+def _blend_into(
+    a: np.ndarray, b: np.ndarray, ww: np.ndarray, out: np.ndarray, scratch: np.ndarray | None
+) -> np.ndarray:
+    """out = b * ww + a * (1 - ww), a * (1 - ww) made in `scratch` when given (else a new array)."""
     # b * w first, so that out may be b; the sum is the same either way round.
     np.multiply(b, ww, out=out)
-    out += a * (1.0 - ww)
+    out += np.multiply(a, np.subtract(1.0, ww), out=scratch)
     return out
 
 
@@ -132,17 +162,24 @@ def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray, *, out: np.ndarray | None
 FACES_BLOCK = 4096
 
 
-def faces(pose: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def faces(pose: np.ndarray, beta: np.ndarray, *, fpa32: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Faces of poses (..., 10) float64 through asymmetry.compose; beta (3, 12) checked.
 
     Returns (vad, fpa): (..., 2, 3) VAD after inter-face and clamp, (..., 2, 12) FPAs ordered as PARTS,
     sides (left, right). Never mutates `pose`. A crowd (N, 10) longer than FACES_BLOCK is composed block by
     block into the result.
 
+    `fpa32`, for a crowd (N, 10): an (N, 2, 12) float32 array of any strides (FullFrames.fpa, a binary frame's
+    records) that receives the FPAs instead, as the float32 cast of the float64 ones, bit for bit; it is then
+    returned as `fpa`. Each block is composed into one reused float64 scratch and cast from there while it is
+    still in the cache, so a crowd's float64 FPAs (19 MB at 100,000) are never written to memory and read back.
+
     Layout: the arrays come back in the memory layout of `pose`. numpy is fast on long inner loops only, and
     a row-major crowd's trailing axes are 2, 3 and 12 long; so View.poses hands over a crowd column-major
     (a (10, N) array seen as (N, 10)) and every step of compose then loops over the avatars of a block.
     """
+    if fpa32 is not None:
+        return _faces32(pose, beta, fpa32)
     if pose.ndim != 2 or len(pose) <= FACES_BLOCK:
         return _faces(pose, beta)
     n = len(pose)
@@ -153,6 +190,30 @@ def faces(pose: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         block = slice(lo, lo + FACES_BLOCK)
         vad[block] = _faces(pose[block], beta, fpa[block])[0]
     return vad, fpa
+
+
+def _faces32(pose: np.ndarray, beta: np.ndarray, fpa32: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """faces() with fpa32: block by block through a float64 scratch, cast into `fpa32`."""
+    if pose.ndim != 2 or fpa32.dtype != np.float32 or fpa32.shape != (len(pose), 2, 12):
+        raise ValueError(
+            f"fpa32 must be ({len(pose)}, 2, 12) float32 for poses {pose.shape}, got {fpa32.shape} {fpa32.dtype}"
+        )
+    n = len(pose)
+    size = min(n, FACES_BLOCK)
+    column_major = not pose.flags.c_contiguous
+    if column_major:
+        vad = np.empty((3, 2, n)).T
+        scratch = np.empty((12, 2, size + _SCRATCH_PAD))[:, :, :size].T
+    else:
+        vad = np.empty((n, 2, 3))
+        scratch = np.empty((size, 2, 12))
+    for lo in range(0, n, FACES_BLOCK):
+        block = slice(lo, lo + FACES_BLOCK)
+        part = pose[block]
+        fpa = scratch[: len(part)]
+        vad[block] = _faces(part, beta, fpa)[0]
+        fpa32[block] = fpa  # the one rounding of each float64 FPA to float32: the cast of faces()'s fpa
+    return vad, fpa32
 
 
 def _faces(pose: np.ndarray, beta: np.ndarray, fpa_out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
