@@ -14,7 +14,7 @@ from asymface.core.decimals import round_decimals
 from asymface.stream.crowd import Crowd
 from asymface.stream.frames import FLAG_CHANGES_ONLY, decode_binary
 from asymface.stream.protocol import CLOSE_NORMAL, CLOSE_POLICY, CLOSE_TOO_BIG, CLOSE_UNSUPPORTED
-from asymface.stream.session import FaceMemo, Limits, StreamSession
+from asymface.stream.session import PUSH_BURST, FaceMemo, Limits, StreamSession
 from asymface.stream.views import View, evaluate
 
 from .helpers import Output, crowd, resolve, target
@@ -303,24 +303,75 @@ def test_a_write_to_a_subscribed_avatar_is_pushed_at_once_off_the_grid() -> None
     c, w = crowd()
     w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
     s = session_with(c, "a", fps=10)
-    answers = watched(c, s)
-    s.advance(T0)
-    w.set("b", target("sad", transition_s=0.0), now=T0 + 0.02)  # not subscribed: nothing to push
+    clock = [T0]
+    answers: list[bool] = []
+    c.watch(lambda ids: answers.append(s.touched(ids, clock[0])))  # as the driver does, with the time
+
+    def write(word: str, now: float, avatar_id: str = "a") -> None:
+        clock[0] = now
+        w.set(avatar_id, target(word, transition_s=0.0), now=now)
+
+    s.advance(T0)  # the first frame: the bucket (2 frames, refilled at 20 a second) keeps 1
+    write("sad", T0 + 0.02, "b")  # not subscribed: nothing to push
     assert answers == [False] and s.next_deadline() == T0 + 0.1
-    w.set("a", target("sad", transition_s=0.0), now=T0 + 0.03)
+    write("sad", T0 + 0.03)  # 1 + 0.6 refilled
     assert answers[-1] is True and s.next_deadline() == -math.inf
     (frame,) = frames(s.advance(T0 + 0.03))
     assert frame.t == pytest.approx(T0 + 0.03) and frame.seq == 1
     np.testing.assert_array_equal(frame.fpa[0], evaluate([View(c, ["a"])], T0 + 0.03)[1][0].astype(np.float32))
-    # One push per tick interval: a second write before the tick waits for it, and the grid has not moved.
-    w.set("a", target("angry", transition_s=0.0), now=T0 + 0.05)
+    # A second write before the tick is pushed too (0.6 + 0.4); a third finds 0.2 and waits for the tick, and
+    # the grid has not moved.
+    write("angry", T0 + 0.05)
+    assert answers[-1] is True
+    (second,) = frames(s.advance(T0 + 0.05))
+    assert second.t == pytest.approx(T0 + 0.05) and second.seq == 2
+    write("happy", T0 + 0.06)
     assert answers[-1] is False and s.next_deadline() == T0 + 0.1
     assert frames(s.advance(T0 + 0.06)) == []
     (tick,) = frames(s.advance(T0 + 0.1))
     assert tick.t == pytest.approx(T0 + 0.1) and tick.skipped == 0
     np.testing.assert_array_equal(tick.fpa[0], evaluate([View(c, ["a"])], T0 + 0.1)[1][0].astype(np.float32))
-    w.set("a", target("happy", transition_s=0.0), now=T0 + 0.12)  # a new interval: pushed again
-    assert answers[-1] is True and frames(s.advance(T0 + 0.12))[0].t == pytest.approx(T0 + 0.12)
+    # The tick took a token too: 0.2 + 1.2 - 1 = 0.4 at 0.12; a whole one again by 0.15.
+    write("sad", T0 + 0.12)
+    assert answers[-1] is False
+    write("angry", T0 + 0.151)
+    assert answers[-1] is True and frames(s.advance(T0 + 0.151))[0].t == pytest.approx(T0 + 0.151)
+
+
+def test_without_the_time_touched_refills_the_push_bucket_as_of_the_last_frame() -> None:
+    c, w = crowd()
+    w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
+    s = session_with(c, "a", fps=10)
+    answers = watched(c, s)  # touched(ids), no time
+    s.advance(T0)
+    w.set("a", target("sad", transition_s=0.0), now=T0 + 0.03)
+    assert answers[-1] is True  # 2 - 1 as of T0
+    s.advance(T0 + 0.03)
+    w.set("a", target("angry", transition_s=0.0), now=T0 + 0.09)
+    assert answers[-1] is False  # 1 - 1 + 0.6 as of the push at T0 + 0.03, though 0.09 would have refilled more
+    assert s.touched({"a"}, T0 + 0.09)
+
+
+@pytest.mark.parametrize("changes_only", [False, True], ids=["full", "changes_only"])
+def test_frames_stay_under_twice_fps_whatever_the_writers_do(changes_only: bool) -> None:
+    c, w = crowd()
+    w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
+    s = session_with(c, "a", fps=10, changes_only=changes_only)
+    clock = [T0]
+    c.watch(lambda ids: None if s.touched(ids, clock[0]) else None)  # as the driver does, with the time
+    s.advance(T0)
+    sent: list[float] = []
+    for i in range(1, 301):  # a write every 10 ms for 3 s, each followed by an advance, as the driver does
+        now = clock[0] = T0 + i / 100
+        w.set("a", target(("sad", "happy")[i % 2], transition_s=0.0), now=now)
+        sent += [f.t for f in frames(s.advance(now))]
+    # 2 * fps * W + PUSH_BURST frames at most in any W seconds (W = 3 s, and every 0.5 s window)...
+    assert len(sent) <= 2 * 10 * 3 + PUSH_BURST
+    assert max(sum(1 for u in sent if t <= u < t + 0.5) for t in sent) <= 2 * 10 * 0.5 + PUSH_BURST
+    # ...and the bucket's whole rate is used: the writes the ticks do not show are pushed.
+    assert len(sent) >= 2 * 10 * 3 - 2
+    ticks = [t for t in sent if abs(t * 10 - round(t * 10)) < 1e-6]
+    assert len(sent) - len(ticks) >= 10 * 3 - 2
 
 
 def test_push_false_keeps_frames_on_the_grid_and_changes_only_pushes_only_what_changed() -> None:

@@ -33,8 +33,8 @@ class HelloMessage(WireModel):
     changes_only: bool | None = Field(False, description="send only the avatars whose face moved")
     push: bool | None = Field(
         True,
-        description="a write to a subscribed avatar sends a frame at once (at most one between two ticks), "
-        "not at the next tick; false keeps frames on the tick grid only",
+        description="a write to a subscribed avatar sends a frame at once, not at the next tick, while the "
+        "frames sent stay under twice fps (two at once); false keeps frames on the tick grid only",
     )
     key: Annotated[str, Field(min_length=1, max_length=256)] | None = Field(
         None, description="a read key, when the server has keys and none came in a header"

@@ -17,9 +17,15 @@ Readings made here:
   notices to touched()) makes the next advance() send a frame at once, off the grid, at the time the
   driver noticed the write (one time for every session it wakes, so they share the faces: FaceMemo) or
   at the advance's time, so a pipeline's PUT shows within the write's own latency instead of up to a tick
-  later. At most one push
-  frame between two ticks (later writes in that interval show at the next tick), so frames stay bounded
-  by twice the fps whatever the writers do; the grid itself does not move.
+  later. Pushes are rationed by a token bucket over every frame the session sends: it holds PUSH_BURST
+  (2) frames, refills at twice the fps, and each frame sent, tick or push, takes one; a write that finds
+  less than one shows at the next tick (ticks always go). So a client gets at most 2 * fps * W +
+  PUSH_BURST frames in any W seconds whatever the writers do, and writes are pushed whenever the frames
+  stay under that: about fps pushes a second beside a moving subscription's ticks, twice that for a
+  changes_only one at rest (a rule of one push per tick interval made a second write between two ticks
+  wait up to a tick). The bucket is kept lazily: touched() refills it for the time passed and charges
+  the frames counted since (`frames`), which never lets more through than the continuous bucket. A push
+  that serves a tick already due is that tick's frame. The grid itself does not move.
 - The subscription lists the shared avatars in the order subscribed, then "self" (the private avatar
   of play and set) while it exists; an index in a binary frame is a position in that list, which the
   server resends in `subscribed` after every change.
@@ -119,6 +125,8 @@ __all__ = [
 #: Seconds before a deadline at which advance() already serves it: event-loop timers fire to the
 #: millisecond, sometimes just before the time asked, and waking again for the last microseconds wastes CPU.
 EARLY_S = 0.001
+#: Frames the push bucket holds: pushes a session may send at once beyond its refill (see Push).
+PUSH_BURST = 2.0
 #: A resting JSON payload larger than this is joined to its header in the driver's worker thread, not in advance().
 INLINE_JSON_BYTES = 1 << 18
 
@@ -348,7 +356,9 @@ class StreamSession:
         "_shared",
         "_self",
         "_subscribed",
-        "_pushed",
+        "_push_tokens",
+        "_push_tokens_t",
+        "_push_frames",
         "_last",
         "_active",
         "_tokens",
@@ -396,7 +406,10 @@ class StreamSession:
         self._due = False  # send a full frame at the next advance
         self._push = False  # send a frame at the next advance: a subscribed avatar changed (see touched)
         self._push_t: float | None = None  # when the change was noticed, if the driver said
-        self._pushed = 0  # the tick before which the last push was sent (one push per tick interval)
+        # The push bucket (see Push): its tokens as of the time _push_tokens_t and of the frame count _push_frames.
+        self._push_tokens = PUSH_BURST
+        self._push_tokens_t = now
+        self._push_frames = 0
         self._pending_skips = 0
         self._last: np.ndarray | None = None  # (S, 24) float32 last sent, for changes_only
         self._prev_t = now
@@ -588,7 +601,6 @@ class StreamSession:
         self._epoch += 1  # invalidates the reusable frame: the subscription or the encoding changed
         self._last = None
         self._due = self._streaming
-        self._pushed = 0
         shared = self._shared.ids
         memoized = self._memo is not None and SELF not in self._own and 0 < len(shared) <= FaceMemo.MAX_IDS
         self._memo_key = tuple(shared) if memoized else None
@@ -597,15 +609,29 @@ class StreamSession:
         """Shared avatars changed (`ids`; None: any of them), noticed at `now` if given. True when the session
         now wants advance(): a push frame is due (see the module's readings); the driver calls this from the
         crowd's watch. The push frame shows the faces at `now` (so every session woken by one write computes
-        the same faces, which FaceMemo shares), or at the time of its advance() without it.
+        the same faces, which FaceMemo shares), or at the time of its advance() without it; the push bucket
+        is refilled as of `now` (without it, as of the last frame).
         """
-        if not self.push or self._push or self.close is not None or not self._shared.ids or self._pushed == self._next:
+        if not self.push or self._push or self.close is not None or not self._shared.ids:
             return False
         if ids is not None and self._subscribed.isdisjoint(ids):
             return False
+        if self._refilled(self._prev_t if now is None else now) < 1.0:
+            return False  # the bucket is empty: the write shows at the next tick
         self._push = True
         self._push_t = now
         return True
+
+    def _refilled(self, now: float) -> float:
+        """The push bucket's tokens at `now`: refilled at twice the fps since the last time (up to PUSH_BURST),
+        less one per frame sent since; kept as of now."""
+        tokens = self._push_tokens - (self.frames - self._push_frames)
+        if now > self._push_tokens_t:
+            tokens += (now - self._push_tokens_t) * 2 * self.fps
+            self._push_tokens_t = now
+        self._push_tokens = min(PUSH_BURST, tokens)
+        self._push_frames = self.frames
+        return self._push_tokens
 
     # --- output -------------------------------------------------------------------------------------
 
@@ -686,10 +712,8 @@ class StreamSession:
                     self._pending_skips += k - nxt
                     self.skipped += k - nxt
                 self._next = k + 1
-            elif not self._due:
-                self._pushed = nxt
-                if self._push_t is not None and self._push_t <= t:
-                    t = self._push_t  # no tick passed since the change: the time it was noticed
+            elif not self._due and self._push_t is not None and self._push_t <= t:
+                t = self._push_t  # no tick passed since the change: the time it was noticed
             self._due = False
         elif now >= t0 + nxt / fps:
             k = math.floor((now - t0) * fps)
