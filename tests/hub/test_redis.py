@@ -10,12 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import redis
+import redis.asyncio
 
 from asymface.hub import HubUnavailable, open_hub
 from asymface.hub.base import APPLY_SLICE
 from asymface.hub.redis import WRITTEN_KEPT, RedisHub
 from asymface.stream.crowd import TooManyAvatars
-from asymface.stream.records import decode_record
+from asymface.stream.records import decode_record, encode_state
 from asymface.stream.views import View, evaluate
 
 from ..stream.helpers import BETA, flow, target
@@ -147,7 +148,7 @@ def test_a_bulk_write_is_one_round_trip_and_reaches_the_other_replica_as_one_cha
             stored = await a.put_many(states)
             after = await asyncio.to_thread(calls)
             made = {k: n - before.get(k, 0) for k, n in after.items() if n != before.get(k, 0)}
-            assert {k: n for k, n in made.items() if k not in _INSIDE_SCRIPTS | _AROUND} == {"cmdstat_eval": 1}
+            assert {k: n for k, n in made.items() if k not in _INSIDE_SCRIPTS | _AROUND} == {"cmdstat_evalsha": 1}
             assert made["cmdstat_publish"] == 1 and made["cmdstat_set"] == 2501  # one message; records + rev key
             assert len({s.rev for s in stored}) == 1 and stored[0].rev > first.rev
             await until(lambda: all(i in b.crowd for i in ids) and b.crowd.get("x0").rev == stored[0].rev)  # type: ignore[union-attr]
@@ -159,6 +160,87 @@ def test_a_bulk_write_is_one_round_trip_and_reaches_the_other_replica_as_one_cha
                 )
             raw = await asyncio.to_thread(store.get, a.key("x7"))
             assert raw is not None and decode_record(raw).rev == stored[0].rev
+
+    try:
+        run(main)
+    finally:
+        store.close()
+
+
+#: Every character an avatar id may hold (stream.crowd.AVATAR_ID_PATTERN), one id each, and ids mixing them.
+_ID_CHARS = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_.-"
+_ODD_IDS = [*_ID_CHARS, "a.b-c_D9", "..", "-_-", "x" * 64, _ID_CHARS[:64]]
+
+
+@pytest.mark.parametrize(
+    "ids",
+    [["solo"], ["x" * 64], _ODD_IDS, [f"m{i}" for i in range(2500)]],
+    ids=["one", "one-of-64-chars", "every-char", "2500"],
+)
+def test_a_bulk_write_stores_and_publishes_each_record_as_a_single_write_does(
+    redis_server: RedisServer, ids: list[str]
+) -> None:
+    """The bulk script splits the ids and records it gets joined: each key holds the record encode_state gives
+    (rev first), with the TTL, and the one message is those records one per line, in the order of the write."""
+    store = redis.Redis.from_url(redis_server.url, socket_timeout=5)
+
+    async def main() -> None:
+        listener = redis.asyncio.Redis.from_url(redis_server.url, socket_timeout=5)
+        async with hub_of(redis_server) as hub, listener.pubsub() as pubsub:
+            assert await hub.wait_ready(10)
+            await pubsub.subscribe("t:changes")
+            first = await pubsub.get_message(timeout=5)
+            assert first is not None and first["type"] == "subscribe"
+            states = [hub.crowd.transition(i, target("happy", "sad", transition_s=1.0), hub.now(), 60) for i in ids]
+            stored = await hub.put_many(states)
+            message = await pubsub.get_message(timeout=5)
+            assert message is not None and message["type"] == "message"
+            assert message["data"] == b"\n".join(encode_state(s) for s in stored)
+            assert [s.id for s in stored] == ids and len({s.rev for s in stored}) == 1
+            raw = await asyncio.to_thread(store.mget, [hub.key(i) for i in ids])
+            assert raw == [encode_state(s) for s in stored]
+            ttls = await asyncio.to_thread(lambda: [store.pttl(hub.key(i)) for i in (ids[0], ids[-1])])
+            assert all(55_000 < ms <= 60_000 for ms in ttls), ttls
+            assert await asyncio.to_thread(store.dbsize) == len(ids) + 1  # the avatars and the revision key
+        await listener.aclose()
+
+    try:
+        run(main)
+    finally:
+        store.close()
+
+
+def test_writes_recover_when_redis_forgot_the_scripts(redis_server: RedisServer) -> None:
+    """Scripts go by EVALSHA; after SCRIPT FLUSH (or a Redis restart) a NOSCRIPT makes the hub send the text once
+    (EVAL, which caches it again), and the write lands as usual."""
+    store = redis.Redis.from_url(redis_server.url, socket_timeout=5)
+
+    def calls() -> dict[str, int]:
+        stats = store.info("commandstats")
+        return {k: stats.get(f"cmdstat_{k}", {}).get("calls", 0) for k in ("eval", "evalsha")}
+
+    async def main() -> None:
+        async with hub_of(redis_server) as hub:
+            assert await hub.wait_ready(10)
+            now = hub.now()
+            writes: dict[str, Callable[[], Awaitable[object]]] = {
+                "put": lambda: hub.put(hub.crowd.transition("one", target("sad"), now, 60)),
+                "put_many": lambda: hub.put_many([hub.crowd.transition(i, target("sad"), now, 60) for i in "ab"]),
+                "delete": lambda: hub.delete("one"),
+            }
+            for name, write in writes.items():
+                await asyncio.to_thread(store.script_flush)
+                before = await asyncio.to_thread(calls)
+                assert await write(), name
+                middle = await asyncio.to_thread(calls)
+                assert {k: middle[k] - before[k] for k in middle} == {"eval": 1, "evalsha": 1}, name
+                if name != "delete":
+                    assert await write(), name
+                    after = await asyncio.to_thread(calls)
+                    assert {k: after[k] - middle[k] for k in after} == {"eval": 0, "evalsha": 1}, name  # cached
+            assert "one" not in hub.crowd and "a" in hub.crowd and "b" in hub.crowd
+            raw = await asyncio.to_thread(store.get, hub.key("a"))
+            assert raw == encode_state(hub.crowd.get("a"))  # type: ignore[arg-type]
 
     try:
         run(main)

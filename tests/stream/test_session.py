@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from collections.abc import Set as AbstractSet
 from typing import Any, TypeGuard
 
 import numpy as np
@@ -358,7 +359,11 @@ def test_frames_stay_under_twice_fps_whatever_the_writers_do(changes_only: bool)
     w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
     s = session_with(c, "a", fps=10, changes_only=changes_only)
     clock = [T0]
-    c.watch(lambda ids: None if s.touched(ids, clock[0]) else None)  # as the driver does, with the time
+
+    def hear(ids: AbstractSet[str] | None) -> None:  # as the driver does, with the time
+        s.touched(ids, clock[0])
+
+    c.watch(hear)
     s.advance(T0)
     sent: list[float] = []
     for i in range(1, 301):  # a write every 10 ms for 3 s, each followed by an advance, as the driver does

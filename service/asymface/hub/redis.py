@@ -13,7 +13,10 @@ asyncio + redis.asyncio; frames never cross Redis (each instance computes them f
   ids are distinct, so one revision orders them as well as many would), is SET with the TTL, and the lot
   goes out as ONE message on `{prefix}:changes`, the records one per line (orjson never writes a raw
   newline, so a single record is a message of one line and older messages read as they did); a replica
-  applies it as the writer does (hub.base.APPLY_SLICE), so its stream sessions wake as the writer's do.
+  applies it as the writer does (hub.base.APPLY_SLICE), so its stream sessions wake as the writer's do. The
+  ids and the records go to the script as two arguments, each joined by newlines, not as one argument each.
+- The scripts are loaded on each connection and run by their SHA1 (EVALSHA); a NOSCRIPT (SCRIPT FLUSH) costs
+  one more round trip, with the text. One Redis, not a Redis Cluster: a script touches keys of several slots.
 - A 503 (HubUnavailable) on a write means "unknown": the script may have run before the connection
   broke. It never runs after the 503, though: each write carries a fence, a deadline on Redis' clock
   WRITE_FENCE_S after it was sent (estimated from the clock of the last reply, never later than the
@@ -33,6 +36,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import hashlib
 import logging
 import time
 from collections.abc import Awaitable, Sequence
@@ -49,7 +53,7 @@ try:
     import redis.asyncio as aioredis
     from redis.asyncio.retry import Retry
     from redis.backoff import NoBackoff
-    from redis.exceptions import RedisError
+    from redis.exceptions import NoScriptError, RedisError
     from redis.typing import EncodableT
 except ImportError as exc:  # the `redis` extra: an install that keeps avatars in memory does without it
     # Raised when open_hub first needs this module; `asymface serve` prints it as one line and exits 2.
@@ -61,9 +65,18 @@ __all__ = ["RedisHub"]
 
 log = logging.getLogger("asymface.hub")
 
-# Both scripts return {rev, Redis' clock in µs}; rev is -1 when the fence (Redis µs) had passed.
+
+class _Script:
+    """A Lua script and its SHA1, the name EVALSHA runs it by (Redis keeps the scripts it ran until it restarts)."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+        self.sha = hashlib.sha1(text.encode()).hexdigest()
+
+
+# The scripts return {rev, Redis' clock in µs}; rev is -1 when the fence (Redis µs) had passed.
 # KEYS: avatar key, revision key. ARGV: record without rev ('{"id":...}'), TTL ms, channel, fence.
-_PUT = """
+_PUT = _Script("""
 local t = redis.call('TIME')
 local now = tonumber(t[1]) * 1000000 + tonumber(t[2])
 local clock = string.format('%.0f', now)
@@ -75,29 +88,41 @@ local record = '{"rev":' .. rev .. ',' .. string.sub(ARGV[1], 2)
 redis.call('SET', KEYS[1], record, 'PX', ARGV[2])
 redis.call('PUBLISH', ARGV[3], record)
 return {rev, clock}
-"""
-# KEYS: revision key, then one avatar key per record. ARGV: TTL ms, channel, the records without rev (in the
-# order of the keys), fence. One revision for all; one message, the records one per line.
-_PUT_MANY = """
+""")
+# KEYS: revision key. ARGV: key prefix ('{prefix}:avatar:'), TTL ms, channel, the ids joined by '\n', the records
+# without rev joined by '\n' (in the order of the ids), fence. One revision for all; one message, the records one per
+# line. The ids and records come as two arguments, not one each: redis-py packs 40,000 arguments in pure Python
+# (about 55 ms for 20,000 avatars), and Redis parses them one by one; two it takes as they are. Neither holds a raw
+# '\n' (ids match [A-Za-z0-9_.-]{1,64}; orjson escapes it in strings), so string.find splits them exactly.
+# A reading of Redis' rule that a script declares its keys in KEYS: the avatar keys are built here from the prefix,
+# so they are not declared. One Redis (what the hub is: one ASYMFACE_REDIS_URL) runs it as any other script. A Redis
+# Cluster would not, but no script here is Cluster-safe anyway: each touches keys of more than one hash slot.
+_PUT_MANY = _Script("""
 local t = redis.call('TIME')
 local now = tonumber(t[1]) * 1000000 + tonumber(t[2])
 local clock = string.format('%.0f', now)
-if now > tonumber(ARGV[#ARGV]) then return {'-1', clock} end
+if now > tonumber(ARGV[6]) then return {'-1', clock} end
 local last = tonumber(redis.call('GET', KEYS[1]) or '0')
 local rev = string.format('%.0f', math.max(now, last + 1))
 redis.call('SET', KEYS[1], rev)
 local head = '{"rev":' .. rev .. ','
+local prefix, ttl, ids, lines = ARGV[1], ARGV[2], ARGV[4], ARGV[5]
 local records = {}
-for i = 2, #KEYS do
-  local record = head .. string.sub(ARGV[i + 1], 2)
-  redis.call('SET', KEYS[i], record, 'PX', ARGV[1])
-  records[i - 1] = record
+local i, j, n = 1, 1, 0
+while i <= #ids do
+  local e = string.find(ids, '\\n', i, true) or #ids + 1
+  local f = string.find(lines, '\\n', j, true) or #lines + 1
+  local record = head .. string.sub(lines, j + 1, f - 1)
+  redis.call('SET', prefix .. string.sub(ids, i, e - 1), record, 'PX', ttl)
+  n = n + 1
+  records[n] = record
+  i, j = e + 1, f + 1
 end
-redis.call('PUBLISH', ARGV[2], table.concat(records, '\\n'))
+redis.call('PUBLISH', ARGV[3], table.concat(records, '\\n'))
 return {rev, clock}
-"""
+""")
 # KEYS: avatar key, revision key. ARGV: id as a JSON string, channel, fence. rev 0: no such avatar.
-_DELETE = """
+_DELETE = _Script("""
 local t = redis.call('TIME')
 local now = tonumber(t[1]) * 1000000 + tonumber(t[2])
 local clock = string.format('%.0f', now)
@@ -108,7 +133,8 @@ local rev = string.format('%.0f', math.max(now, last + 1))
 redis.call('SET', KEYS[2], rev)
 redis.call('PUBLISH', ARGV[2], '{"rev":' .. rev .. ',"id":' .. ARGV[1] .. ',"deleted":true}')
 return {rev, clock}
-"""
+""")
+_SCRIPTS = (_PUT, _PUT_MANY, _DELETE)
 
 #: Seconds: connect and command timeouts (a write fails within about this when Redis hangs).
 CONNECT_TIMEOUT_S = 1.0
@@ -135,6 +161,7 @@ class RedisHub(Hub):
         super().__init__(crowd, ttl_s)
         self._url = url
         self._prefix = prefix
+        self._key_prefix = f"{prefix}:avatar:"
         self._rev_key = f"{prefix}:rev"
         self._channel = f"{prefix}:changes"
         self.reconnect_max_s = reconnect_max_s
@@ -152,7 +179,7 @@ class RedisHub(Hub):
         self._written: dict[int, None] = {}
 
     def key(self, avatar_id: str) -> str:
-        return f"{self._prefix}:avatar:{avatar_id}"
+        return self._key_prefix + avatar_id
 
     def _connect(self) -> aioredis.Redis:
         return aioredis.Redis.from_url(
@@ -195,6 +222,8 @@ class RedisHub(Hub):
             try:
                 async with client.pubsub(ignore_subscribe_messages=True) as pubsub:
                     await pubsub.subscribe(self._channel)
+                    for script in _SCRIPTS:  # so that a write is one EVALSHA from the first (see _run)
+                        await client.script_load(script.text)
                     seconds, micros = await client.time()
                     self._observe_clock(seconds * 1_000_000 + micros)
                     self.crowd.replace(await self._snapshot(client))
@@ -294,14 +323,22 @@ class RedisHub(Hub):
         """The deadline on Redis' clock (µs) of a write sent now."""
         return f"{time.monotonic() * 1e6 + self._clock_offset_us + WRITE_FENCE_S * 1e6:.0f}"
 
-    async def _run(self, client: aioredis.Redis, script: str, what: str, *args: EncodableT, keys: int = 2) -> int:
+    async def _run(self, client: aioredis.Redis, script: _Script, what: str, *args: EncodableT, keys: int = 2) -> int:
         """Run a write script; its revision (0: nothing to delete). HubUnavailable when Redis fails or was late.
 
-        `args` are the script's `keys` keys, then its arguments; the fence goes after them, last."""
+        `args` are the script's `keys` keys, then its arguments; the fence goes after them, last. The script goes
+        by its SHA1 (EVALSHA): the supervisor loads the scripts on each connection, and a Redis that restarted is a
+        new connection. Its text goes only when Redis answers NOSCRIPT all the same (SCRIPT FLUSH): EVAL runs it and
+        caches it again. That retry is safe, a NOSCRIPT ran nothing, and it keeps the first fence."""
+        args = (*args, self._fence())
         try:
-            rev, clock = await cast(Awaitable[list[bytes]], client.eval(script, keys, *args, self._fence()))
+            try:
+                reply = await cast(Awaitable[list[bytes]], client.evalsha(script.sha, keys, *args))
+            except NoScriptError:
+                reply = await cast(Awaitable[list[bytes]], client.eval(script.text, keys, *args))
         except (RedisError, OSError) as exc:
             raise HubUnavailable(f"the avatar store (Redis) failed the {what} ({type(exc).__name__})") from None
+        rev, clock = reply
         self._observe_clock(int(clock))
         if int(rev) < 0:
             raise HubUnavailable(f"the avatar store (Redis) was too slow to take the {what}; it was not applied")
@@ -333,9 +370,9 @@ class RedisHub(Hub):
         client = self._ready_client()
         self._check_room_many(states)  # after the last yield: nothing comes in between it and the script
         ttl_ms = max(1, round(self.ttl_s * 1000))
-        keys = [self.key(state.id) for state in states]
-        args: list[EncodableT] = [self._rev_key, *keys, ttl_ms, self._channel, *records]
-        rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1 + len(keys))
+        ids = "\n".join([state.id for state in states])
+        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, ids, b"\n".join(records))
+        rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
         stored = await self._apply_many(states, rev)
         self._wrote(rev)
         return stored
