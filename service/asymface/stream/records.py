@@ -44,16 +44,15 @@ def _track(track: Track) -> dict[str, Any]:
 def encode_state(state: AvatarState, *, with_rev: bool = True) -> bytes:
     """The record of a state; without rev it starts with "id" (the Redis script prepends the rev)."""
     flow = state.flow
-    doc: dict[str, Any] = {"rev": state.rev} if with_rev else {}
-    doc.update(
-        id=state.id,
-        start=state.start,
-        transition_s=state.transition_s,
-        ease=state.ease,
-        origin=state.origin.tolist(),
-        target=state.target.tolist(),
-        expires=state.expires,
-        flow=None
+    doc: dict[str, Any] = {  # a literal, not dict.update(**kw): a bulk write encodes tens of thousands
+        "id": state.id,
+        "start": state.start,
+        "transition_s": state.transition_s,
+        "ease": state.ease,
+        "origin": state.origin.tolist(),
+        "target": state.target.tolist(),
+        "expires": state.expires,
+        "flow": None
         if flow is None
         else {
             "left": _track(flow.left),
@@ -62,10 +61,10 @@ def encode_state(state: AvatarState, *, with_rev: bool = True) -> bytes:
             "inter_face": _track(flow.inter_face),
             "loop": flow.loop,
         },
-        regions=list(state.regions),
-        speaking=state.speaking,
-    )
-    return orjson.dumps(doc)
+        "regions": state.regions,  # a tuple: orjson writes it as the array it is
+        "speaking": state.speaking,
+    }
+    return orjson.dumps({"rev": state.rev, **doc} if with_rev else doc)
 
 
 def encode_tombstone(tombstone: Tombstone) -> bytes:
