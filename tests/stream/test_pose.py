@@ -20,6 +20,7 @@ from asymface.stream.pose import (
     NEUTRAL_POSE,
     POSE_SIZE,
     blend,
+    blended_faces,
     ease_weight,
     faces,
     parse_target,
@@ -289,3 +290,30 @@ def test_a_crowd_blended_in_blocks_is_the_whole_formula_bit_for_bit(n: int, in_p
     np.testing.assert_array_equal(a, before_a)
     if not in_place:
         np.testing.assert_array_equal(b, before_b)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(1, 3 * FACES_BLOCK), st.integers(0, 2**32 - 1), st.booleans(), st.booleans())
+def test_blended_faces_are_the_faces_of_the_blend_bit_for_bit(n: int, seed: int, column_major: bool, f32: bool) -> None:
+    rng = np.random.default_rng(seed)
+    a, b = (_crowd_poses(rng, n) for _ in range(2))
+    if column_major:
+        a, b = np.asfortranarray(a), np.asfortranarray(b)
+    w = np.where(rng.random(n) < 0.2, rng.choice([0.0, 1.0], n), rng.random(n))
+    before = a.copy(), b.copy(), w.copy()
+    want_vad, want_fpa = faces(blend(a, b, w), BETA)
+    full = FullFrames(n)
+    vad, fpa = blended_faces(a, b, w, BETA, fpa32=full.fpa if f32 else None)
+    np.testing.assert_array_equal(vad, want_vad)
+    if f32:
+        assert fpa is full.fpa and full.frame(0, 2.0) == FullFrames(n).frame(0, 2.0, want_fpa)
+    else:
+        assert fpa.dtype == np.float64 and np.array_equal(fpa, want_fpa)
+        assert n <= FACES_BLOCK or fpa.flags.f_contiguous == column_major  # the layout of the poses
+    for array, copy in zip((a, b, w), before, strict=True):
+        np.testing.assert_array_equal(array, copy)
+
+
+def test_blended_faces_of_mismatched_poses_name_their_shapes() -> None:
+    with pytest.raises(ValueError, match=r"got \(3, 10\) \(4, 10\) \(3,\)"):
+        blended_faces(np.zeros((3, POSE_SIZE)), np.zeros((4, POSE_SIZE)), np.zeros(3), BETA)

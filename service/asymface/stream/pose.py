@@ -65,6 +65,7 @@ __all__ = [
     "Resolver",
     "Target",
     "blend",
+    "blended_faces",
     "ease_code",
     "ease_weight",
     "faces",
@@ -133,11 +134,7 @@ def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray, *, out: np.ndarray | None
         out = np.empty_like(b, shape=np.broadcast_shapes(a.shape, b.shape, ww.shape))
     if out.ndim == 2 and len(out) > BLEND_BLOCK and a.shape == b.shape == out.shape and w.shape == out.shape[:1]:
         # A crowd, block by block: the product of the whole crowd (8 MB at 100,000) went to main memory and back.
-        size = BLEND_BLOCK
-        if out.flags.c_contiguous:
-            scratch = np.empty((size, out.shape[1]))
-        else:  # column-major, its rows padded (see _SCRATCH_PAD)
-            scratch = np.empty((out.shape[1], size + _SCRATCH_PAD))[:, :size].T
+        scratch = _scratch(BLEND_BLOCK, out.shape[1], not out.flags.c_contiguous)
         for lo in range(0, len(out), BLEND_BLOCK):
             block = slice(lo, lo + BLEND_BLOCK)
             _blend_into(a[block], b[block], ww[block], out[block], scratch[: len(ww[block])])
@@ -178,42 +175,78 @@ def faces(pose: np.ndarray, beta: np.ndarray, *, fpa32: np.ndarray | None = None
     a row-major crowd's trailing axes are 2, 3 and 12 long; so View.poses hands over a crowd column-major
     (a (10, N) array seen as (N, 10)) and every step of compose then loops over the avatars of a block.
     """
-    if fpa32 is not None:
-        return _faces32(pose, beta, fpa32)
-    if pose.ndim != 2 or len(pose) <= FACES_BLOCK:
+    if pose.ndim != 2 or (fpa32 is None and len(pose) <= FACES_BLOCK):
+        if fpa32 is not None:
+            raise ValueError(f"fpa32 is for a crowd of poses (N, 10), got poses {pose.shape}")
         return _faces(pose, beta)
-    n = len(pose)
-    column_major = not pose.flags.c_contiguous
-    vad = np.empty((3, 2, n)).T if column_major else np.empty((n, 2, 3))
-    fpa = np.empty((12, 2, n)).T if column_major else np.empty((n, 2, 12))
-    for lo in range(0, n, FACES_BLOCK):
-        block = slice(lo, lo + FACES_BLOCK)
-        vad[block] = _faces(pose[block], beta, fpa[block])[0]
-    return vad, fpa
+    return _crowd_faces(len(pose), not pose.flags.c_contiguous, lambda block, _: pose[block], beta, fpa32)
 
 
-def _faces32(pose: np.ndarray, beta: np.ndarray, fpa32: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """faces() with fpa32: block by block through a float64 scratch, cast into `fpa32`."""
-    if pose.ndim != 2 or fpa32.dtype != np.float32 or fpa32.shape != (len(pose), 2, 12):
+def blended_faces(
+    a: np.ndarray, b: np.ndarray, w: np.ndarray, beta: np.ndarray, *, fpa32: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """faces(blend(a, b, w), beta, fpa32=fpa32) bit for bit, for a crowd: a, b (N, 10), w (N,); never mutates them.
+
+    Each block's poses are blended into a scratch and composed from there while they are in the cache, so the
+    crowd's poses (8 MB at 100,000) are never written to memory and read back. The arrays come back in the
+    layout of `b`.
+    """
+    if not (a.ndim == 2 and a.shape == b.shape and w.shape == a.shape[:1]):
         raise ValueError(
-            f"fpa32 must be ({len(pose)}, 2, 12) float32 for poses {pose.shape}, got {fpa32.shape} {fpa32.dtype}"
+            f"blended_faces takes poses a, b (N, 10) and weights w (N,), got {a.shape} {b.shape} {w.shape}"
         )
-    n = len(pose)
-    size = min(n, FACES_BLOCK)
-    column_major = not pose.flags.c_contiguous
+    size = min(len(b), FACES_BLOCK)
+    column_major = not b.flags.c_contiguous
+    pose, product = (_scratch(size, b.shape[1], column_major) for _ in range(2))
+    ww = w[:, None]
+
+    def blended(block: slice, count: int) -> np.ndarray:
+        return _blend_into(a[block], b[block], ww[block], pose[:count], product[:count])
+
+    return _crowd_faces(len(b), column_major, blended, beta, fpa32)
+
+
+def _scratch(rows: int, cols: int, column_major: bool) -> np.ndarray:
+    """An uninitialized (rows, cols) float64 array, column-major with padded rows (see _SCRATCH_PAD) if asked."""
     if column_major:
-        vad = np.empty((3, 2, n)).T
-        scratch = np.empty((12, 2, size + _SCRATCH_PAD))[:, :, :size].T
+        return np.empty((cols, rows + _SCRATCH_PAD))[:, :rows].T
+    return np.empty((rows, cols))
+
+
+def _crowd_faces(
+    n: int,
+    column_major: bool,
+    poses: Callable[[slice, int], np.ndarray],
+    beta: np.ndarray,
+    fpa32: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """faces() of a crowd of n poses, FACES_BLOCK at a time: poses(block, count) gives a block's (count, 10).
+
+    Without fpa32 each block is composed into its rows of the (n, 2, 12) result; with it, into one float64
+    scratch, then cast into fpa32's rows from there (the one rounding of each FPA to float32: the same bits as
+    casting the float64 result).
+    """
+    if fpa32 is not None and (fpa32.dtype != np.float32 or fpa32.shape != (n, 2, 12)):
+        raise ValueError(f"fpa32 must be ({n}, 2, 12) float32 for {n} poses, got {fpa32.shape} {fpa32.dtype}")
+    vad = np.empty((3, 2, n)).T if column_major else np.empty((n, 2, 3))
+    if fpa32 is None:
+        fpa = np.empty((12, 2, n)).T if column_major else np.empty((n, 2, 12))
     else:
-        vad = np.empty((n, 2, 3))
-        scratch = np.empty((size, 2, 12))
+        size = min(n, FACES_BLOCK)
+        # Column-major: (2, 12, size) in memory, padded rows, the order of a record's 24 floats.
+        if column_major:
+            fpa = np.empty((2, 12, size + _SCRATCH_PAD))[:, :, :size].transpose(2, 0, 1)
+        else:
+            fpa = np.empty((size, 2, 12))
     for lo in range(0, n, FACES_BLOCK):
-        block = slice(lo, lo + FACES_BLOCK)
-        part = pose[block]
-        fpa = scratch[: len(part)]
-        vad[block] = _faces(part, beta, fpa)[0]
-        fpa32[block] = fpa  # the one rounding of each float64 FPA to float32: the cast of faces()'s fpa
-    return vad, fpa32
+        block = slice(lo, min(n, lo + FACES_BLOCK))
+        count = block.stop - lo
+        if fpa32 is None:
+            vad[block] = _faces(poses(block, count), beta, fpa[block])[0]
+        else:
+            vad[block] = _faces(poses(block, count), beta, fpa[:count])[0]
+            fpa32[block] = fpa[:count]
+    return vad, fpa if fpa32 is None else fpa32
 
 
 def _faces(pose: np.ndarray, beta: np.ndarray, fpa_out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
