@@ -312,15 +312,15 @@ def test_a_write_to_a_subscribed_avatar_is_pushed_at_once_off_the_grid() -> None
         clock[0] = now
         w.set(avatar_id, target(word, transition_s=0.0), now=now)
 
-    s.advance(T0)  # the first frame: the bucket (2 frames, refilled at 20 a second) keeps 1
+    s.advance(T0)  # the first frame, the client's own, takes no token: the bucket (2, refilled at 20/s) holds 2
     write("sad", T0 + 0.02, "b")  # not subscribed: nothing to push
     assert answers == [False] and s.next_deadline() == T0 + 0.1
-    write("sad", T0 + 0.03)  # 1 + 0.6 refilled
+    write("sad", T0 + 0.03)
     assert answers[-1] is True and s.next_deadline() == -math.inf
     (frame,) = frames(s.advance(T0 + 0.03))
     assert frame.t == pytest.approx(T0 + 0.03) and frame.seq == 1
     np.testing.assert_array_equal(frame.fpa[0], evaluate([View(c, ["a"])], T0 + 0.03)[1][0].astype(np.float32))
-    # A second write before the tick is pushed too (0.6 + 0.4); a third finds 0.2 and waits for the tick, and
+    # A second write before the tick is pushed too (2 - 1 + 0.4); a third finds 0.6 and waits for the tick, and
     # the grid has not moved.
     write("angry", T0 + 0.05)
     assert answers[-1] is True
@@ -332,25 +332,42 @@ def test_a_write_to_a_subscribed_avatar_is_pushed_at_once_off_the_grid() -> None
     (tick,) = frames(s.advance(T0 + 0.1))
     assert tick.t == pytest.approx(T0 + 0.1) and tick.skipped == 0
     np.testing.assert_array_equal(tick.fpa[0], evaluate([View(c, ["a"])], T0 + 0.1)[1][0].astype(np.float32))
-    # The tick took a token too: 0.2 + 1.2 - 1 = 0.4 at 0.12; a whole one again by 0.15.
+    # The tick took a token too: 0.6 - 1 + 1.2 = 0.8 at 0.12; a whole one again by 0.13.
     write("sad", T0 + 0.12)
     assert answers[-1] is False
-    write("angry", T0 + 0.151)
-    assert answers[-1] is True and frames(s.advance(T0 + 0.151))[0].t == pytest.approx(T0 + 0.151)
+    write("angry", T0 + 0.131)
+    assert answers[-1] is True and frames(s.advance(T0 + 0.131))[0].t == pytest.approx(T0 + 0.131)
 
 
 def test_without_the_time_touched_refills_the_push_bucket_as_of_the_last_frame() -> None:
     c, w = crowd()
     w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
     s = session_with(c, "a", fps=10)
-    answers = watched(c, s)  # touched(ids), no time
     s.advance(T0)
-    w.set("a", target("sad", transition_s=0.0), now=T0 + 0.03)
-    assert answers[-1] is True  # 2 - 1 as of T0
-    s.advance(T0 + 0.03)
-    w.set("a", target("angry", transition_s=0.0), now=T0 + 0.09)
-    assert answers[-1] is False  # 1 - 1 + 0.6 as of the push at T0 + 0.03, though 0.09 would have refilled more
-    assert s.touched({"a"}, T0 + 0.09)
+    for now in (T0 + 0.01, T0 + 0.02):  # two pushes: 2 - 1 + 0.2 = 1.2 left as of T0 + 0.02, less the second
+        assert s.touched({"a"}, now) and frames(s.advance(now))
+    answers = watched(c, s)  # touched(ids), no time
+    w.set("a", target("sad", transition_s=0.0), now=T0 + 0.05)
+    assert answers == [False]  # 1.2 - 1 as of the last frame (T0 + 0.02)
+    assert s.touched({"a"}, T0 + 0.06)  # 0.2 + 0.8 as of the time given
+
+
+def test_the_full_frame_after_a_subscribe_takes_no_push_token() -> None:
+    c, w = crowd()
+    w.set("a", target("happy", transition_s=0.0), now=T0 - 1)
+    start = math.floor(T0) + 0.8  # 0.2 s before a tick of the 1 Hz grid
+    s = StreamSession(c, resolve, start)
+    send(s, start, type="hello", fps=1, encoding="binary")
+    send(s, start, type="subscribe", avatars=["a"])
+    assert len(frames(s.advance(start))) == 1  # the subscription's full frame: the client's own
+    (tick,) = frames(s.advance(start + 0.2))
+    assert tick.t == pytest.approx(start + 0.2)
+    # The tick took one token, the full frame none: 2 - 1 + 0.1 * 2 >= 1, so the write is pushed (charged for
+    # both, 0.2 + 0.2 = 0.4 would make it wait 0.8 s for the next tick).
+    w.set("a", target("sad", transition_s=0.0), now=start + 0.3)
+    assert s.touched({"a"}, start + 0.3)
+    (pushed,) = frames(s.advance(start + 0.3))
+    assert pushed.t == pytest.approx(start + 0.3)
 
 
 @pytest.mark.parametrize("changes_only", [False, True], ids=["full", "changes_only"])

@@ -23,9 +23,11 @@ Readings made here:
   PUSH_BURST frames in any W seconds whatever the writers do, and writes are pushed whenever the frames
   stay under that: about fps pushes a second beside a moving subscription's ticks, twice that for a
   changes_only one at rest (a rule of one push per tick interval made a second write between two ticks
-  wait up to a tick). The bucket is kept lazily: touched() refills it for the time passed and charges
-  the frames counted since (`frames`), which never lets more through than the continuous bucket. A push
-  that serves a tick already due is that tick's frame. The grid itself does not move.
+  wait up to a tick). The full frame a client causes itself (after a hello or a subscribe) takes no
+  token: the message rate limit bounds those. The bucket is kept lazily: touched() refills it for the
+  time passed and charges the frames counted since (`frames`), which never lets more through than the
+  continuous bucket. A push that serves a tick already due is that tick's frame. The grid itself does
+  not move.
 - The subscription lists the shared avatars in the order subscribed, then "self" (the private avatar
   of play and set) while it exists; an index in a binary frame is a position in that list, which the
   server resends in `subscribed` after every change.
@@ -702,7 +704,8 @@ class StreamSession:
         if now < self._held_until:
             return out
         fps, t0, nxt = self.fps, self._t0, self._next
-        if self._due or self._push:
+        due = self._due
+        if due or self._push:
             # A frame at t = now; it also serves the grid's ticks passed by now (a late tick served on the grid's
             # time would show a pushed write's face from before the write).
             t = now - EARLY_S
@@ -729,7 +732,10 @@ class StreamSession:
         t = round_time(t)  # the faces are those of the instant the frame names (core.decimals)
         self._push = False
         self._push_t = None
+        counted = self.frames
         frame = self._frame(t)
+        if due:
+            self._push_frames += self.frames - counted  # the client's own full frame: the push bucket's due
         if frame is not None:
             out.append(frame)
         if self.crowd.flow_count or self._own.flow_count:
