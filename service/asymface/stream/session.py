@@ -964,7 +964,8 @@ class StreamSession:
         self._rest_key = None
 
         def build() -> bytes:
-            return full.frame(seq, t, work.run()[1], skipped=skipped)
+            work.run(fpa32=full.fpa)  # the faces straight into the frame's records
+            return full.frame(seq, t, skipped=skipped)
 
         return FrameJob(seq, t, skipped, build, (key, rest_from, n, None), binary=True, lent=lent)
 

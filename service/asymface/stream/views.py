@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core.flows import Flow, FlowBank
-from .pose import POSE_SIZE, blend, ease_weight, faces
+from .pose import POSE_SIZE, blend, blended_faces, ease_weight, faces
 
 if TYPE_CHECKING:
     from .crowd import AvatarState, Crowd
@@ -306,6 +306,11 @@ class PoseWork:
 
     def run(self) -> np.ndarray:
         """The (K, 10) column-major poses (see View.poses); call once (the poses are blended into its copy)."""
+        origin, dest, w = self.parts()
+        return blend(origin, dest, w, out=dest)
+
+    def parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(origin, target, w) of run()'s blend, the flows sampled into the target (call once, instead of run)."""
         dest, t = self._dest, self.t
         if self.flows is not None:
             _sample_into(dest, self.flows)
@@ -317,7 +322,7 @@ class PoseWork:
         np.maximum(ratio, 0.0, out=ratio)
         u = np.where(spans, ratio, since >= 0.0)
         w = ease_weight(self._ease, u.astype(np.float64))
-        return blend(self._origin, dest, w, out=dest)
+        return self._origin, dest, w
 
 
 def _sample_into(dest: np.ndarray, plan: _FlowPlan) -> None:
@@ -429,17 +434,24 @@ class FaceWork:
         """The FlowBanks run() samples (see View.lend)."""
         return [bank for work in self._poses if (bank := work.bank) is not None]
 
-    def run(self) -> tuple[np.ndarray, np.ndarray]:
-        """vad (S, 2, 3), fpa (S, 2, 12) float64: evaluate()'s answer."""
+    def run(self, fpa32: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """vad (S, 2, 3), fpa (S, 2, 12) float64: evaluate()'s answer. With `fpa32` ((S, 2, 12) float32, e.g.
+        FullFrames.fpa), the FPAs are written there instead, as their float32 cast, and fpa32 is returned."""
         if self._beta is None or (not self._poses and self._rest is None):
-            return np.zeros((0, 2, 3)), np.zeros((0, 2, 12))
+            return np.zeros((0, 2, 3)), np.zeros((0, 2, 12)) if fpa32 is None else fpa32
+        if self._rest is None and len(self._poses) == 1:
+            # One view, every avatar moving: each block of poses is blended and composed while in the cache.
+            return blended_faces(*self._poses[0].parts(), self._beta, fpa32=fpa32)
         poses = [work.run() for work in self._poses]
         if self._rest is None:
-            return faces(poses[0] if len(poses) == 1 else np.concatenate(poses), self._beta)
+            return faces(poses[0] if len(poses) == 1 else np.concatenate(poses), self._beta, fpa32=fpa32)
         vad, fpa = self._rest
         if poses:
             where = self._where
             vad[where], fpa[where] = faces(np.concatenate(poses), self._beta)
+        if fpa32 is not None:
+            fpa32[...] = fpa
+            return vad, fpa32
         return vad, fpa
 
 
