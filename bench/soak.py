@@ -22,7 +22,9 @@ window starts. Attacks whose effect comes after a server timeout (non-readers, s
 window long enough to see it; --short lowers those timeouts instead of waiting the defaults out.
 
 Attacks: render (one maximal render: 600 s flow, 60 fps, 36,000 frames, every output), render4 (four at once;
-503 busy is allowed), subscribe (one JSON client of 100,000 ids), nonreaders (10 clients of 20,000 ids that
+503 busy is allowed), subscribe (one JSON client of 100,000 ids), moving (one binary client of 100,000 avatars
+in an hour-long transition, written by one bulk PUT before the quiet window, so every frame computes them all),
+nonreaders (10 clients of 20,000 ids that
 stop reading; server RSS each second), silent (the connection limit filled with sockets that never say hello,
 then a keyed client's time to ready), fuzz (hostile messages: wrong types, deep nesting, mutated valid
 messages), redis (kill -9 and restart of redis-server, without and with AOF). Server RSS is also sampled
@@ -521,6 +523,74 @@ async def subscribe_many(ctx: Context, until: float) -> dict[str, Any]:
     return facts
 
 
+MOVING_PREFIX = "m"
+
+
+async def write_moving(ctx: Context) -> dict[str, Any]:
+    """Before the quiet window: `subscribe_ids` avatars in an hour-long transition, in one bulk PUT."""
+    rng = random.Random(7)
+    avatars = {
+        f"{MOVING_PREFIX}{i}": {
+            "left": {"vad": [round(rng.uniform(-1, 1), 3) for _ in range(3)]},
+            "right": {"vad": [round(rng.uniform(-1, 1), 3) for _ in range(3)]},
+            "transition_s": 3600,
+        }
+        for i in range(ctx.scale.subscribe_ids)
+    }
+    async with http_client(ctx.service.url, timeout=60) as http:
+        r = await http.put("/v1/avatars", json={"avatars": avatars})
+        r.raise_for_status()
+        return {"written": r.json()["count"]}
+
+
+async def subscribe_moving(ctx: Context, until: float) -> dict[str, Any]:
+    """One binary client subscribed to every avatar write_moving wrote, reading every frame for the window (only
+    each frame's header: its `skipped`). Each frame computes every face: the session's FrameJob, off the loop."""
+    ids = [f"{MOVING_PREFIX}{i}" for i in range(ctx.scale.subscribe_ids)]
+    messages = subscribe_messages(ids, DEFAULTS["ws_max_message_bytes"])
+    frames = skipped = size = 0
+    first_s: float | None = None
+    close: tuple[int | None, str] | None = None
+    async with ws_client(ctx.service.ws_url, max_size=None) as ws:
+        await ws.send(json.dumps({"type": "hello", "encoding": "binary", "fps": FPS}))
+        await asyncio.wait_for(ws.recv(), 10)
+        subscribed = time.monotonic()
+        for message in messages:
+            await ws.send(message)
+        while (left := until - time.monotonic()) > 0:
+            try:
+                data = await asyncio.wait_for(ws.recv(decode=False), left)
+            except TimeoutError:
+                break
+            except ConnectionClosed as e:
+                close = (e.rcvd.code if e.rcvd else None, e.rcvd.reason if e.rcvd else "")
+                break
+            if data[:2] == b"AF" and len(data) >= 24:
+                frames += 1
+                size += len(data)
+                skipped += int.from_bytes(data[22:24], "little")
+                if first_s is None:
+                    first_s = time.monotonic() - subscribed
+    facts: dict[str, Any] = {
+        "ids": len(ids),
+        "frames": frames,
+        "skipped": skipped,
+        "first_frame_s": first_s,
+        "frame_mb": size / max(frames, 1) / 1e6,
+        "close": close,
+    }
+    notes = [
+        f"{len(ids)} moving avatars, binary",
+        f"{frames} frames, skipped {skipped}",
+        f"first frame {first_s:.1f} s" if first_s is not None else "no frame",
+        f"{facts['frame_mb']:.1f} MB/frame",
+    ]
+    if close is not None:
+        notes.append(f"closed by the server {close[0]} {close[1]!r}")
+    facts["notes"] = "; ".join(notes)
+    return facts
+
+
 async def readyz(http: httpx.AsyncClient) -> dict[str, Any]:
     r = await http.get("/readyz")
     doc: dict[str, Any] = r.json()
@@ -1004,6 +1074,7 @@ def attacks(scale: Scale, window: float) -> list[Attack]:
         Attack("render", "render, maximal", renders(1)),
         Attack("render4", "render, 4 at once", renders(4)),
         Attack("subscribe", f"subscribe {scale.subscribe_ids:,} ids", subscribe_many),
+        Attack("moving", f"binary {scale.subscribe_ids:,} moving", subscribe_moving, prepare=write_moving),
         Attack(
             "nonreaders",
             f"{scale.nonreaders} non-readers x {scale.nonreader_ids:,}",
@@ -1170,7 +1241,7 @@ def log_dir(path: str | None) -> Iterator[Path]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--short", action="store_true", help="smaller attacks, W = 3 s, shorter server timeouts")
-    names = ("render", "render4", "subscribe", "nonreaders", "silent", "fuzz", "redis")
+    names = ("render", "render4", "subscribe", "moving", "nonreaders", "silent", "fuzz", "redis")
     p.add_argument("--only", help=f"comma-separated attacks: {', '.join(names)}")
     p.add_argument("--window", type=float, help="W, seconds (default 10, or 3 with --short)")
     p.add_argument("--json", help="also write every row, its facts included, to this file")

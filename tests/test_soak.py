@@ -22,6 +22,7 @@ LABELS = (
     "render, maximal",
     "render, 4 at once",
     "subscribe 20,000 ids",
+    "binary 20,000 moving",
     "3 non-readers x 5,000",
     "20 silent sockets",
     "fuzz",
@@ -62,6 +63,12 @@ def test_renders_answer_200_or_503_and_never_drop_the_connection(soak: Any, labe
     assert facts["statuses"].get("200", 0) >= 1  # a queue that only ever answers busy is broken
     assert facts["dropped"] == []
     assert len(facts["shas"]) == 1 and len(facts["bytes"]) == 1  # the same flow bakes the same bytes
+
+
+def test_a_large_moving_binary_subscriber_gets_frames_and_stays_open(soak: Any) -> None:
+    facts = soak[1]["binary 20,000 moving"]["facts"]
+    assert facts["ids"] == 20_000 and facts["frames"] > 0 and facts["close"] is None
+    assert facts["frame_mb"] == pytest.approx((24 + 100 * 20_000) / 1e6)  # every avatar, every frame
 
 
 def test_fuzz_closes_nothing_with_1011_and_logs_no_traceback(soak: Any) -> None:
