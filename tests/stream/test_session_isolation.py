@@ -121,23 +121,37 @@ def _flows_crowd(n: int, rest: bool = True) -> tuple[Crowd, Writer, list[str]]:
     return c, writer, ids
 
 
+#: (encoding, the Limits field of its frame jobs, hello extras)
+JOB_KINDS = [
+    ("binary", "inline_binary_avatars", {}),
+    ("json", "inline_json_avatars", {}),
+    ("json", "inline_json_avatars", {"outputs": ["arkit"], "regions": {"brows": 0.5}}),
+]
+
+
+@pytest.mark.parametrize(("encoding", "limit", "hello"), JOB_KINDS, ids=["binary", "json", "json_outputs"])
 @pytest.mark.parametrize("kind", ["moving", "flows"])
-def test_a_large_binary_frame_is_a_frame_job_whose_bytes_are_the_inline_frame(kind: str) -> None:
+def test_a_large_moving_frame_is_a_frame_job_whose_message_is_the_inline_frame(
+    kind: str, encoding: str, limit: str, hello: dict[str, Any]
+) -> None:
     if kind == "moving":
         c, ids = _big_crowd(1500)
     else:
         c, _, ids = _flows_crowd(1500)
-    job_session, inline_session = paired(c, ids, "inline_binary_avatars", 10, "binary")
+    job_session, inline_session = paired(c, ids, limit, 10, encoding, **hello)
     for t in (T0 + 0.01, T0 + 1.0, T0 + 2.5):
         out = job_session.advance(t)
-        assert [m.binary for m in out if isinstance(m, FrameJob)] == [True]
+        assert [m.binary for m in out if isinstance(m, FrameJob)] == [encoding == "binary"]
         assert finished(job_session, out) == finished(inline_session, inline_session.advance(t))
 
 
+@pytest.mark.parametrize(("encoding", "limit", "hello"), JOB_KINDS[:2], ids=["binary", "json"])
 @pytest.mark.parametrize("rest", [True, False], ids=["some_rest", "all_move"])
-def test_a_binary_frame_job_holds_the_crowd_as_advance_read_it_and_the_next_frame_shows_the_writes(rest: bool) -> None:
+def test_a_frame_job_holds_the_crowd_as_advance_read_it_and_the_next_frame_shows_the_writes(
+    rest: bool, encoding: str, limit: str, hello: dict[str, Any]
+) -> None:
     c, writer, ids = _flows_crowd(900, rest)
-    job_session, inline_session = paired(c, ids, "inline_binary_avatars", 10, "binary")
+    job_session, inline_session = paired(c, ids, limit, 10, encoding, **hello)
     t = T0 + 0.01
     out = job_session.advance(t)
     expected = finished(inline_session, inline_session.advance(t))
@@ -152,8 +166,7 @@ def test_a_binary_frame_job_holds_the_crowd_as_advance_read_it_and_the_next_fram
     for later in (T0 + 1.0, T0 + 1.5):  # the writes show, in both sessions alike
         frames = finished(job_session, job_session.advance(later))
         assert frames == finished(inline_session, inline_session.advance(later))
-        (frame,) = (m for m in frames if isinstance(m, bytes))
-        assert frame != expected[-1]
+        assert frames[-1] != expected[-1]  # (the frame comes last: looping flows send no `ended`)
 
 
 def test_a_large_binary_subscription_at_rest_is_no_frame_job() -> None:

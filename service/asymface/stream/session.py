@@ -51,14 +51,16 @@ Readings made here:
   as fragments of one text message, so the payload is never copied into a frame. Such a session spends
   its own ticks on its frames: the driver calls advance() again only after the frame is sent, and the
   ticks passed meanwhile count in `skipped`.
-- Large binary frames: a full binary frame of more than `Limits.inline_binary_avatars` avatars whose faces
-  move is computed outside advance() too. advance() reads the crowd (views.prepare: the inputs copied, the
-  flow banks brought up to date and lent) and returns a FrameJob whose run() computes the faces and encodes
-  the frame, in a worker thread; finish() returns the frame and keeps its records for the resting path.
-  So the loop pays for reading a 20,000-avatar crowd (about a millisecond), not for its faces. The job's
-  faces are those of the crowd as advance() read it, bit for bit what the frame would have held inline;
-  a write meanwhile shows in the next frame (its push). Such subscriptions are never memoized
-  (FaceMemo.MAX_IDS is far below the limit), so no other session waits for the job's faces.
+- Large moving frames: a full frame of more than `Limits.inline_binary_avatars` (binary) or
+  `Limits.inline_json_avatars` (JSON) avatars whose faces move is computed outside advance() too.
+  advance() reads the crowd (views.prepare: the inputs copied, the flow banks brought up to date and
+  lent) and returns a FrameJob whose run() computes the faces and encodes the frame (binary: straight into
+  its float32 records; JSON: its `avatars`, outputs included), in a worker thread; finish() returns the
+  frame and keeps what the resting path reuses. So the loop pays for reading a 20,000-avatar crowd (about
+  a millisecond), not for its faces. The job's faces are those of the crowd as advance() read it, bit for
+  bit what the frame would have held inline; a write meanwhile shows in the next frame (its push). Such
+  subscriptions are never memoized (FaceMemo.MAX_IDS is far below either limit), so no other session
+  waits for the job's faces.
 """
 
 from __future__ import annotations
@@ -868,11 +870,12 @@ class StreamSession:
 
                 return FrameJob(seq, t, skipped, gather_and_encode, (key, still_from, len(ids), None), crowd.version)
             views = self._views()
-            if binary and not self.changes_only and sum(map(len, views)) > self.limits.inline_binary_avatars:
-                # (never memoized: FaceMemo.MAX_IDS is far below the limit)
+            inline = self.limits.inline_binary_avatars if binary else self.limits.inline_json_avatars
+            if not self.changes_only and sum(map(len, views)) > inline:
+                # (never memoized: FaceMemo.MAX_IDS is far below either limit)
                 work = prepare(views, t)
                 if work.moves:
-                    return self._binary_job(work, views, t, key, seq, skipped)
+                    return self._frame_job(work, views, t, key, seq, skipped)
                 fpa = work.run()[1]  # a gather of rest faces: cheaper here than a job
             else:
                 fpa = self._faces(views, t)
@@ -946,28 +949,38 @@ class StreamSession:
         self._pending_skips = 0
         return _text_frame(seq, t, payload, skipped)
 
-    def _binary_job(
+    def _frame_job(
         self, work: FaceWork, views: list[View], t: float, key: tuple[int, int, int], seq: int, skipped: int
     ) -> FrameJob:
-        """The full binary frame at t as a FrameJob computing `work` (see the module's readings)."""
+        """The full frame at t as a FrameJob computing `work` and encoding it (see the module's readings)."""
         sampled = work.banks
         lent = tuple((v, bank) for v in views if (bank := v.bank) is not None and any(b is bank for b in sampled))
         for view, bank in lent:
             view.lend(bank)
         rest_from = max((v.settled_from() for v in views), default=-math.inf)
         n = sum(map(len, views))
-        full = self._full
-        if full is None or full.count != n:
-            full = self._full = FullFrames(n)
         self.frames += 1
         self._pending_skips = 0
         self._rest_key = None
+        keep = (key, rest_from, n, None)
+        if self.encoding == "binary":
+            full = self._full
+            if full is None or full.count != n:
+                full = self._full = FullFrames(n)
 
-        def build() -> bytes:
-            work.run(fpa32=full.fpa)  # the faces straight into the frame's records
-            return full.frame(seq, t, skipped=skipped)
+            def build() -> bytes:
+                work.run(fpa32=full.fpa)  # the faces straight into the frame's records
+                return full.frame(seq, t, skipped=skipped)
 
-        return FrameJob(seq, t, skipped, build, (key, rest_from, n, None), binary=True, lent=lent)
+            return FrameJob(seq, t, skipped, build, keep, binary=True, lent=lent)
+        ids, plan = self.avatars, self.outputs
+        weights = self._weights(views) if plan is not None else None  # (new arrays: the job's own)
+
+        def build_json() -> bytes:
+            fpa = work.run()[1]
+            return json_avatars(ids, fpa, None if plan is None or weights is None else plan.render(fpa, weights))
+
+        return FrameJob(seq, t, skipped, build_json, keep, lent=lent)
 
     def _still_from(self, t: float) -> float | None:
         """When the next full JSON frame is a large gather of rest faces only (no outputs, no changes_only, no
