@@ -473,16 +473,29 @@ def subscribe_messages(ids: list[str], max_bytes: int) -> list[str]:
 SKIPPED = re.compile(rb'"skipped":\s*(\d+)')
 
 
-async def subscribe_many(ctx: Context, until: float) -> dict[str, Any]:
-    """One JSON client subscribing to `subscribe_ids` ids, reading every frame for the window: only each frame's
-    head is looked at (its `skipped`), so that the client spends its time reading, not parsing 50 MB frames."""
-    ids = [f"s{i}" for i in range(ctx.scale.subscribe_ids)]
+def json_skipped(data: bytes) -> int | None:
+    """A JSON frame's `skipped` (from its head only, not parsing 50 MB frames); None for other messages."""
+    if not data.startswith(b'{"type":"frame"'):
+        return None
+    found = SKIPPED.search(data[:200])
+    return int(found.group(1)) if found else 0
+
+
+def binary_skipped(data: bytes) -> int | None:
+    """A binary frame's `skipped` (its header's u16 at 22); None for other messages."""
+    return int.from_bytes(data[22:24], "little") if data[:2] == b"AF" and len(data) >= 24 else None
+
+
+async def subscriber(ctx: Context, until: float, ids: list[str], encoding: str, what: str) -> dict[str, Any]:
+    """One client subscribing to `ids` with `encoding`, reading every frame for the window: only each frame's
+    head is looked at (its `skipped`), so that the client spends its time reading, not decoding."""
+    skipped_of = binary_skipped if encoding == "binary" else json_skipped
     messages = subscribe_messages(ids, DEFAULTS["ws_max_message_bytes"])
     frames = skipped = size = 0
     first_s: float | None = None
     close: tuple[int | None, str] | None = None
     async with ws_client(ctx.service.ws_url, max_size=None) as ws:
-        await ws.send(json.dumps({"type": "hello", "encoding": "json", "fps": FPS}))
+        await ws.send(json.dumps({"type": "hello", "encoding": encoding, "fps": FPS}))
         await asyncio.wait_for(ws.recv(), 10)
         subscribed = time.monotonic()
         for message in messages:
@@ -495,11 +508,10 @@ async def subscribe_many(ctx: Context, until: float) -> dict[str, Any]:
             except ConnectionClosed as e:
                 close = (e.rcvd.code if e.rcvd else None, e.rcvd.reason if e.rcvd else "")
                 break
-            if data.startswith(b'{"type":"frame"'):
+            if (behind := skipped_of(data)) is not None:
                 frames += 1
                 size += len(data)
-                found = SKIPPED.search(data[:200])
-                skipped += int(found.group(1)) if found else 0
+                skipped += behind
                 if first_s is None:
                     first_s = time.monotonic() - subscribed
     facts: dict[str, Any] = {
@@ -512,7 +524,7 @@ async def subscribe_many(ctx: Context, until: float) -> dict[str, Any]:
         "close": close,
     }
     notes = [
-        f"{len(ids)} ids in {len(messages)} message{'s' if len(messages) > 1 else ''}",
+        what,
         f"{frames} frames, skipped {skipped}",
         f"first frame {first_s:.1f} s" if first_s is not None else "no frame",
         f"{facts['frame_mb']:.1f} MB/frame",
@@ -521,6 +533,13 @@ async def subscribe_many(ctx: Context, until: float) -> dict[str, Any]:
         notes.append(f"closed by the server {close[0]} {close[1]!r}")
     facts["notes"] = "; ".join(notes)
     return facts
+
+
+async def subscribe_many(ctx: Context, until: float) -> dict[str, Any]:
+    """One JSON client subscribing to `subscribe_ids` ids (none written: neutral faces at rest)."""
+    ids = [f"s{i}" for i in range(ctx.scale.subscribe_ids)]
+    n = len(subscribe_messages(ids, DEFAULTS["ws_max_message_bytes"]))
+    return await subscriber(ctx, until, ids, "json", f"{len(ids)} ids in {n} message{'s' if n > 1 else ''}")
 
 
 MOVING_PREFIX = "m"
@@ -544,51 +563,10 @@ async def write_moving(ctx: Context) -> dict[str, Any]:
 
 
 async def subscribe_moving(ctx: Context, until: float) -> dict[str, Any]:
-    """One binary client subscribed to every avatar write_moving wrote, reading every frame for the window (only
-    each frame's header: its `skipped`). Each frame computes every face: the session's FrameJob, off the loop."""
+    """One binary client subscribed to every avatar write_moving wrote: each frame computes every face (the
+    session's FrameJob, off the loop)."""
     ids = [f"{MOVING_PREFIX}{i}" for i in range(ctx.scale.subscribe_ids)]
-    messages = subscribe_messages(ids, DEFAULTS["ws_max_message_bytes"])
-    frames = skipped = size = 0
-    first_s: float | None = None
-    close: tuple[int | None, str] | None = None
-    async with ws_client(ctx.service.ws_url, max_size=None) as ws:
-        await ws.send(json.dumps({"type": "hello", "encoding": "binary", "fps": FPS}))
-        await asyncio.wait_for(ws.recv(), 10)
-        subscribed = time.monotonic()
-        for message in messages:
-            await ws.send(message)
-        while (left := until - time.monotonic()) > 0:
-            try:
-                data = await asyncio.wait_for(ws.recv(decode=False), left)
-            except TimeoutError:
-                break
-            except ConnectionClosed as e:
-                close = (e.rcvd.code if e.rcvd else None, e.rcvd.reason if e.rcvd else "")
-                break
-            if data[:2] == b"AF" and len(data) >= 24:
-                frames += 1
-                size += len(data)
-                skipped += int.from_bytes(data[22:24], "little")
-                if first_s is None:
-                    first_s = time.monotonic() - subscribed
-    facts: dict[str, Any] = {
-        "ids": len(ids),
-        "frames": frames,
-        "skipped": skipped,
-        "first_frame_s": first_s,
-        "frame_mb": size / max(frames, 1) / 1e6,
-        "close": close,
-    }
-    notes = [
-        f"{len(ids)} moving avatars, binary",
-        f"{frames} frames, skipped {skipped}",
-        f"first frame {first_s:.1f} s" if first_s is not None else "no frame",
-        f"{facts['frame_mb']:.1f} MB/frame",
-    ]
-    if close is not None:
-        notes.append(f"closed by the server {close[0]} {close[1]!r}")
-    facts["notes"] = "; ".join(notes)
-    return facts
+    return await subscriber(ctx, until, ids, "binary", f"{len(ids)} moving avatars, binary")
 
 
 async def readyz(http: httpx.AsyncClient) -> dict[str, Any]:
