@@ -1,5 +1,6 @@
 """What an AsyncClient's throughput rests on: calls in flight together, connections reused within its limits,
-and no import searched for on every call. Timings belong in benchmarks: these count, they never time.
+each call sent once on a connection of its own, and no import searched for on every call. Timings belong in
+benchmarks: these count, they never time.
 """
 
 from __future__ import annotations
@@ -11,7 +12,10 @@ import importlib.util
 import inspect
 import json
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from types import ModuleType
 from typing import Any
 
@@ -21,9 +25,13 @@ import httpx
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from httpcore._async.http11 import AsyncHTTP11Connection
+from httpcore._sync.http11 import HTTP11Connection
 
 from asymface_client import AsyncClient, Client
 from asymface_client._pool import DEFAULT_LIMITS
+
+from ...support import serve_in_thread
 
 IN_FLIGHT = 16
 
@@ -181,6 +189,78 @@ def test_many_puts_reuse_at_most_the_default_limit_of_connections(app: FastAPI) 
     assert service.most_in_flight == service.most_open == IN_FLIGHT
     assert service.connections == IN_FLIGHT  # every call after the first 16 reused one of theirs
     assert service.open == 0
+
+
+class Sends:
+    """Counts the requests httpcore's HTTP/1.1 connections are asked to send, and those they refuse as taken.
+
+    A pool that hands one idle connection to several requests at once sees all but one refused
+    (ConnectionNotAvailable), and each of those queue again for another pass of the pool.
+    """
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.asked = 0
+        self.refused = 0
+        self._lock = threading.Lock()
+        send_async, send = AsyncHTTP11Connection.handle_async_request, HTTP11Connection.handle_request
+
+        async def counted_async(connection: AsyncHTTP11Connection, request: httpcore.Request) -> httpcore.Response:
+            with self._counting():
+                return await send_async(connection, request)
+
+        def counted(connection: HTTP11Connection, request: httpcore.Request) -> httpcore.Response:
+            with self._counting():
+                return send(connection, request)
+
+        monkeypatch.setattr(AsyncHTTP11Connection, "handle_async_request", counted_async)
+        monkeypatch.setattr(HTTP11Connection, "handle_request", counted)
+
+    @contextmanager
+    def _counting(self) -> Iterator[None]:
+        with self._lock:  # threads share a sync Client's connections
+            self.asked += 1
+        try:
+            yield
+        except httpcore.ConnectionNotAvailable:
+            with self._lock:
+                self.refused += 1
+            raise
+
+
+def test_gathered_puts_are_each_sent_once_on_a_connection_of_their_own(
+    app: FastAPI, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The service holds the first 16 until all are in flight, then answers them at once: the 64 queued calls
+    # meet 16 connections turning idle together. httpcore 1.0's pool gave every queued call the same one.
+    body = _avatar_face_body(app)
+    calls = 5 * IN_FLIGHT
+    sends = Sends(monkeypatch)
+
+    async def main() -> None:
+        service = Service(body, hold=IN_FLIGHT)
+        server = await asyncio.start_server(service.handle, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        try:
+            async with AsyncClient(f"http://127.0.0.1:{port}") as client:
+                assert len(await _put_all(client, calls)) == calls
+            await asyncio.wait(service.handlers, timeout=10)
+        finally:
+            server.close()
+            await server.wait_closed()
+
+    asyncio.run(main())
+    assert sends.refused == 0
+    assert sends.asked == calls
+
+
+def test_puts_from_threads_sharing_a_client_are_each_sent_once(app: FastAPI, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = 5 * IN_FLIGHT
+    sends = Sends(monkeypatch)
+    with serve_in_thread(app) as port, Client(f"http://127.0.0.1:{port}") as client, ThreadPoolExecutor(16) as threads:
+        faces = list(threads.map(lambda i: client.avatar(f"a{i}").set("neutral", "happy"), range(calls)))
+    assert len(faces) == calls
+    assert sends.refused == 0
+    assert sends.asked == calls
 
 
 def test_sync_client_takes_the_same_limits() -> None:

@@ -22,7 +22,7 @@ from ._attempts import Answer, Attempts
 from ._avatars import AsyncAvatar, AsyncAvatars, Avatar, Avatars
 from ._methods import awaits, like, sends
 from ._models import Encoding, Output
-from ._pool import DEFAULT_LIMITS, remember_missing_sniffio
+from ._pool import DEFAULT_LIMITS, async_http_transport, http_transport, remember_missing_sniffio
 from ._protocol import StreamSession
 from ._retry import DEFAULT_RETRY, Retry
 from ._streams import STREAM_RETRY, AsyncStream, Stream
@@ -167,8 +167,11 @@ class Client(_Base):
     and keeps for reuse: by default 16, all kept (`httpx.Limits(max_connections=16,
     max_keepalive_connections=16)`; httpx's own opens up to 100, one per call of a burst, and keeps 20).
     Calls past the limit wait for a free connection within the timeout; a connection carries one call
-    at a time (HTTP/1.1), so threads sharing a `Client` have at most 16 calls in flight. `transport` goes
-    to httpx unchanged (tests pass an `httpx.MockTransport`), and then `limits` are the transport's.
+    at a time (HTTP/1.1), so threads sharing a `Client` have at most 16 calls in flight. The pool is
+    httpcore's with one fix: each call waiting for a connection gets one of its own (httpcore 1.0 gives
+    every call that waits at that moment the same idle connection and queues the losers again, which
+    cost an `AsyncClient` under load half its CPU). `transport` goes to httpx unchanged (tests pass an
+    `httpx.MockTransport`), and then `limits` and the pool are the transport's.
     Use it as a context manager, or call `close()`.
     """
 
@@ -184,6 +187,8 @@ class Client(_Base):
         transport: httpx.BaseTransport | None = None,
     ) -> None:
         super().__init__(base_url, api_key, timeout, retry, headers)
+        if transport is None:
+            transport = http_transport(limits)
         self._http = httpx.Client(**self._http_options, limits=limits, transport=transport)
 
     def __enter__(self) -> Client:
@@ -257,6 +262,8 @@ class AsyncClient(_Base):
     ) -> None:
         remember_missing_sniffio()
         super().__init__(base_url, api_key, timeout, retry, headers)
+        if transport is None:
+            transport = async_http_transport(limits)
         self._http = httpx.AsyncClient(**self._http_options, limits=limits, transport=transport)
 
     async def __aenter__(self) -> AsyncClient:
