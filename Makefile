@@ -68,6 +68,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/run.py $(BENCH_ARGS)
 	$(BIN)/python bench/crowd.py --scaling $(CROWD_BENCH_ARGS)
 	$(BIN)/python bench/stream.py $(STREAM_BENCH_ARGS)
+	$(BIN)/python bench/client.py $(CLIENT_BENCH_ARGS)
 
 soak: $(STAMP)
 	$(BIN)/python bench/soak.py $(SOAK_ARGS)
