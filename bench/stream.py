@@ -5,7 +5,7 @@ stopped; the load client is this process, on uvloop when it is importable (it sh
 any local run does), and it counts bytes instead of parsing frames so that it takes as little of the machine
 from the server as it can.
 
-    PYTHONPATH=service .venv/bin/python bench/stream.py            # everything, about three minutes
+    PYTHONPATH=service .venv/bin/python bench/stream.py            # everything, about six minutes
     PYTHONPATH=service .venv/bin/python bench/stream.py --quick    # about two minutes
     PYTHONPATH=service .venv/bin/python bench/stream.py --only fanout --quick
     PYTHONPATH=service .venv/bin/python bench/stream.py --only cpu  # CPU per frame at 250 and 1,000 clients
@@ -1174,7 +1174,7 @@ def latency(quick: bool) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--only", default="fanout,crowd,latency", help="comma-separated: fanout, crowd, latency, cpu")
+    p.add_argument("--only", default="fanout,crowd,latency,cpu", help="comma-separated: fanout, crowd, latency, cpu")
     p.add_argument("--quick", action="store_true", help="shorter windows, fewer steps")
     p.add_argument(
         "--judge",
