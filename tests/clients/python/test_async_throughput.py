@@ -162,29 +162,32 @@ def _avatar_face_body(app: FastAPI) -> bytes:
         return json.dumps(response.json()).encode()
 
 
+async def _gathered_puts(body: bytes, calls: int, rounds: int = 1) -> Service:
+    """`rounds` rounds of `calls` PUTs gathered at once through one AsyncClient, against a Service that holds
+    the first IN_FLIGHT until all of them are in flight; the Service once each handler saw its connection
+    closed by the client."""
+    service = Service(body, hold=IN_FLIGHT)
+    server = await asyncio.start_server(service.handle, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    try:
+        async with AsyncClient(f"http://127.0.0.1:{port}") as client:
+            for _ in range(rounds):
+                assert len(await _put_all(client, calls)) == calls
+        await asyncio.wait(service.handlers, timeout=10)
+    finally:
+        server.close()
+        await server.wait_closed()
+    return service
+
+
 def test_default_limits_keep_every_connection_they_open() -> None:
     assert DEFAULT_LIMITS.max_keepalive_connections == DEFAULT_LIMITS.max_connections == IN_FLIGHT
 
 
 def test_many_puts_reuse_at_most_the_default_limit_of_connections(app: FastAPI) -> None:
-    body = _avatar_face_body(app)
     calls = 5 * IN_FLIGHT  # gathered at once: the pool holds the calls past its limit
-
-    async def main() -> Service:
-        service = Service(body, hold=IN_FLIGHT)
-        server = await asyncio.start_server(service.handle, "127.0.0.1", 0)
-        port = server.sockets[0].getsockname()[1]
-        try:
-            async with AsyncClient(f"http://127.0.0.1:{port}") as client:
-                assert len(await _put_all(client, calls)) == calls
-                assert len(await _put_all(client, calls)) == calls  # a second round on the same connections
-            await asyncio.wait(service.handlers, timeout=10)  # each sees its connection closed by the client
-        finally:
-            server.close()
-            await server.wait_closed()
-        return service
-
-    service = asyncio.run(main())
+    # A second round goes on the same connections.
+    service = asyncio.run(_gathered_puts(_avatar_face_body(app), calls, rounds=2))
     assert service.requests == 2 * calls
     assert service.most_in_flight == service.most_open == IN_FLIGHT
     assert service.connections == IN_FLIGHT  # every call after the first 16 reused one of theirs
@@ -232,23 +235,9 @@ def test_gathered_puts_are_each_sent_once_on_a_connection_of_their_own(
 ) -> None:
     # The service holds the first 16 until all are in flight, then answers them at once: the 64 queued calls
     # meet 16 connections turning idle together. httpcore 1.0's pool gave every queued call the same one.
-    body = _avatar_face_body(app)
     calls = 5 * IN_FLIGHT
     sends = Sends(monkeypatch)
-
-    async def main() -> None:
-        service = Service(body, hold=IN_FLIGHT)
-        server = await asyncio.start_server(service.handle, "127.0.0.1", 0)
-        port = server.sockets[0].getsockname()[1]
-        try:
-            async with AsyncClient(f"http://127.0.0.1:{port}") as client:
-                assert len(await _put_all(client, calls)) == calls
-            await asyncio.wait(service.handlers, timeout=10)
-        finally:
-            server.close()
-            await server.wait_closed()
-
-    asyncio.run(main())
+    asyncio.run(_gathered_puts(_avatar_face_body(app), calls))
     assert sends.refused == 0
     assert sends.asked == calls
 
