@@ -19,7 +19,6 @@ from typing import Annotated, Any
 
 import numpy as np
 import orjson
-import pydantic_core
 from fastapi import APIRouter, FastAPI, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from starlette.datastructures import Headers
@@ -306,8 +305,8 @@ def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Targ
     (api/plain.read_faces: no both, regions or speaking) with valid values and ids; raises nothing. Then
     parse_bulk reads it, and words its errors."""
     try:
-        doc = pydantic_core.from_json(raw)
-    except ValueError:
+        doc = orjson.loads(raw)  # (stricter than pydantic's parser, never looser: what it refuses, parse_bulk reads)
+    except orjson.JSONDecodeError:
         return None
     avatars = doc.get("avatars") if type(doc) is dict and len(doc) == 1 else None
     if type(avatars) is not dict or not 0 < len(avatars) <= limit or SELF in avatars:

@@ -240,8 +240,8 @@ def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
     shape (api/plain.read_faces: no both, beta, outputs, regions or speaking) with valid values; raises nothing.
     Then validate and Gather read it, and word its errors."""
     try:
-        doc = pydantic_core.from_json(raw)
-    except ValueError:
+        doc = orjson.loads(raw)  # (stricter than pydantic's parser, never looser: what it refuses, validate reads)
+    except orjson.JSONDecodeError:
         return None
     faces = doc.get("faces") if type(doc) is dict and len(doc) == 1 else None
     if type(faces) is not list or not 0 < len(faces) <= most:

@@ -81,7 +81,8 @@ def read_faces(
         vads: list[Any] = list(map(dict.get, sides, repeat("vad")))
     except TypeError:
         return None
-    if not (all(map(fields.issuperset, items)) and all(map(_SIDE.issuperset, sides))):
+    # Every element's and every side's keys among the known ones: one C-level union each, not a call per dict.
+    if not (set().union(*items) <= fields and set().union(*sides) <= _SIDE):
         return None
     keywords = list(map(dict.get, sides, repeat("keyword")))
     # Exactly one of keyword and vad: a side names a keyword exactly where it gives no vad.
