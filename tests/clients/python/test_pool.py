@@ -13,7 +13,7 @@ import pytest
 from httpcore._sync.connection_pool import PoolRequest
 
 from asymface_client import AsyncClient, Client
-from asymface_client._pool import _AsyncPool, _fix, _Pool, async_http_transport, http_transport
+from asymface_client._pool import _AsyncPool, _fix, _Pool
 
 URL = "http://127.0.0.1:1/v1/avatars/a"
 ORIGIN = httpcore.URL(URL).origin
@@ -49,7 +49,9 @@ class Connection(httpcore.ConnectionInterface):
 
 def pool(connections: list[Connection], max_connections: int, max_keepalive: int | None = None) -> _Pool:
     limits = httpx.Limits(max_connections=max_connections, max_keepalive_connections=max_keepalive)
-    made = http_transport(limits)._pool
+    transport = httpx.HTTPTransport(limits=limits)
+    _fix(transport)
+    made = transport._pool
     assert isinstance(made, _Pool)
     made._connections[:] = connections
     return made
@@ -138,7 +140,16 @@ def test_both_clients_send_through_pools_with_this_pass() -> None:
             return type(client._http._transport._pool)  # type: ignore[attr-defined]
 
     assert anyio.run(pool_type) is _AsyncPool
-    assert type(async_http_transport(httpx.Limits())._pool) is _AsyncPool
+
+
+def test_the_clients_still_take_their_proxies_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HTTP_PROXY", "http://127.0.0.1:9")
+    monkeypatch.delenv("NO_PROXY", raising=False)
+    monkeypatch.delenv("no_proxy", raising=False)
+    with Client("http://service.example") as client:
+        (proxy,) = [t for pattern, t in client._http._mounts.items() if pattern.matches(httpx.URL("http://a.example"))]
+        assert proxy is not None and type(proxy._pool) is httpcore.HTTPProxy  # type: ignore[attr-defined]
+        assert type(client._http._transport._pool) is _Pool  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize(

@@ -22,7 +22,7 @@ from ._attempts import Answer, Attempts
 from ._avatars import AsyncAvatar, AsyncAvatars, Avatar, Avatars
 from ._methods import awaits, like, sends
 from ._models import Encoding, Output
-from ._pool import DEFAULT_LIMITS, async_http_transport, http_transport, remember_missing_sniffio
+from ._pool import DEFAULT_LIMITS, fix_pool, remember_missing_sniffio
 from ._protocol import StreamSession
 from ._retry import DEFAULT_RETRY, Retry
 from ._streams import STREAM_RETRY, AsyncStream, Stream
@@ -187,9 +187,9 @@ class Client(_Base):
         transport: httpx.BaseTransport | None = None,
     ) -> None:
         super().__init__(base_url, api_key, timeout, retry, headers)
-        if transport is None:
-            transport = http_transport(limits)
         self._http = httpx.Client(**self._http_options, limits=limits, transport=transport)
+        if transport is None:
+            fix_pool(self._http)
 
     def __enter__(self) -> Client:
         return self
@@ -262,9 +262,9 @@ class AsyncClient(_Base):
     ) -> None:
         remember_missing_sniffio()
         super().__init__(base_url, api_key, timeout, retry, headers)
-        if transport is None:
-            transport = async_http_transport(limits)
         self._http = httpx.AsyncClient(**self._http_options, limits=limits, transport=transport)
+        if transport is None:
+            fix_pool(self._http)
 
     async def __aenter__(self) -> AsyncClient:
         return self

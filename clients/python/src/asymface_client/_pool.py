@@ -113,7 +113,7 @@ _POOL_NAMES = ("_connections", "_requests", "_max_connections", "_max_keepalive_
 _FIXED = {httpcore.ConnectionPool: _Pool, httpcore.AsyncConnectionPool: _AsyncPool}
 
 
-def _fix(transport: httpx.HTTPTransport | httpx.AsyncHTTPTransport) -> None:
+def _fix(transport: object) -> None:
     """Give `transport`'s pool the pass of `assign`, when it is httpcore's own HTTP/1.1 pool as `assign` knows it.
 
     The pool keeps everything httpx made it with (TLS context, limits, retries): only its class becomes the
@@ -131,15 +131,11 @@ def _fix(transport: httpx.HTTPTransport | httpx.AsyncHTTPTransport) -> None:
         pool.__class__ = fixed  # a subclass with no state of its own: the same object, one method replaced
 
 
-def http_transport(limits: httpx.Limits) -> httpx.HTTPTransport:
-    """httpx's default transport for `Client`, its pool given the pass of `assign`."""
-    made = httpx.HTTPTransport(limits=limits)
-    _fix(made)
-    return made
+def fix_pool(http: httpx.Client | httpx.AsyncClient) -> None:
+    """Give the pool of the transport httpx made for `http` the pass of `assign` (see _fix).
 
-
-def async_http_transport(limits: httpx.Limits) -> httpx.AsyncHTTPTransport:
-    """httpx's default transport for `AsyncClient`, its pool given the pass of `assign`."""
-    made = httpx.AsyncHTTPTransport(limits=limits)
-    _fix(made)
-    return made
+    httpx builds its transports as it always does, so what it reads from the environment (HTTP_PROXY and the
+    other proxy variables, SSL_CERT_FILE) still applies; the mounts it makes for proxies keep their own pools.
+    Call it only on a client made without `transport=`: a transport of the caller's is used as it is.
+    """
+    _fix(getattr(http, "_transport", None))
