@@ -805,7 +805,8 @@ class StreamSession:
         for view, bank in job.lent:
             view.returned(bank)
         if job.binary:
-            key, rest_from, count, _ = job.keep or ((-1, -1, -1), math.inf, 0, None)
+            assert job.keep is not None  # (_frame_job gives every binary job its keep)
+            key, rest_from, count, _ = job.keep
             if key == (self.crowd.version, self._own.version, self._epoch) and job.t >= rest_from:
                 self._keep(key, job.t, rest_from, payload[HEADER.size :], count)
             return payload
@@ -871,11 +872,11 @@ class StreamSession:
                 return FrameJob(seq, t, skipped, gather_and_encode, (key, still_from, len(ids), None), crowd.version)
             views = self._views()
             inline = self.limits.inline_binary_avatars if binary else self.limits.inline_json_avatars
-            if not self.changes_only and sum(map(len, views)) > inline:
+            if not self.changes_only and (count := sum(map(len, views))) > inline:
                 # (never memoized: FaceMemo.MAX_IDS is far below either limit)
                 work = prepare(views, t)
                 if work.moves:
-                    return self._frame_job(work, views, t, key, seq, skipped)
+                    return self._frame_job(work, views, count, t, key, seq, skipped)
                 fpa = work.run()[1]  # a gather of rest faces: cheaper here than a job
             else:
                 fpa = self._faces(views, t)
@@ -950,15 +951,13 @@ class StreamSession:
         return _text_frame(seq, t, payload, skipped)
 
     def _frame_job(
-        self, work: FaceWork, views: list[View], t: float, key: tuple[int, int, int], seq: int, skipped: int
+        self, work: FaceWork, views: list[View], n: int, t: float, key: tuple[int, int, int], seq: int, skipped: int
     ) -> FrameJob:
-        """The full frame at t as a FrameJob computing `work` and encoding it (see the module's readings)."""
-        sampled = work.banks
-        lent = tuple((v, bank) for v in views if (bank := v.bank) is not None and any(b is bank for b in sampled))
-        for view, bank in lent:
+        """The full frame at t of the n avatars of `views` as a FrameJob computing `work` and encoding it (see the
+        module's readings)."""
+        for view, bank in work.sampled:
             view.lend(bank)
         rest_from = max((v.settled_from() for v in views), default=-math.inf)
-        n = sum(map(len, views))
         self.frames += 1
         self._pending_skips = 0
         self._rest_key = None
@@ -972,7 +971,7 @@ class StreamSession:
                 work.run(fpa32=full.fpa)  # the faces straight into the frame's records
                 return full.frame(seq, t, skipped=skipped)
 
-            return FrameJob(seq, t, skipped, build, keep, binary=True, lent=lent)
+            return FrameJob(seq, t, skipped, build, keep, binary=True, lent=work.sampled)
         ids, plan = self.avatars, self.outputs
         weights = self._weights(views) if plan is not None else None  # (new arrays: the job's own)
 
@@ -980,7 +979,7 @@ class StreamSession:
             fpa = work.run()[1]
             return json_avatars(ids, fpa, None if plan is None or weights is None else plan.render(fpa, weights))
 
-        return FrameJob(seq, t, skipped, build_json, keep, lent=lent)
+        return FrameJob(seq, t, skipped, build_json, keep, lent=work.sampled)
 
     def _still_from(self, t: float) -> float | None:
         """When the next full JSON frame is a large gather of rest faces only (no outputs, no changes_only, no

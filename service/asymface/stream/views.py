@@ -391,29 +391,35 @@ def prepare(views: Sequence[View], t: float, *, own: bool = True) -> FaceWork:
         return FaceWork(views[0].crowd.beta if views else None, [], None, None)
     moving: list[np.ndarray] = []
     poses: list[PoseWork] = []
+    sampled: list[tuple[View, FlowBank]] = []
     all_moving = True
     offset = 0
     for view in views:
         at = np.flatnonzero(view.take(view.crowd.settle) > t)
+        work = None
         if at.size == len(view):
-            poses.append(view.pose_work(t, own=own))
+            work = view.pose_work(t, own=own)
         else:
             all_moving = False
             if at.size:
-                poses.append(view.pose_work(t, at, own=own))
+                work = view.pose_work(t, at, own=own)
+        if work is not None:
+            poses.append(work)
+            if work.bank is not None:
+                sampled.append((view, work.bank))
         moving.append(at + offset)
         offset += len(view)
     if all_moving:
         # Every avatar moves (a crowd mid-transition): the faces are the output, no cache gathered.
-        return FaceWork(views[0].crowd.beta, poses, None, None)
+        return FaceWork(views[0].crowd.beta, poses, None, None, sampled)
     rest = (_gathered(views, "rest_vad"), _gathered(views, "rest_fpa"))
-    return FaceWork(views[0].crowd.beta, poses, np.concatenate(moving), rest)
+    return FaceWork(views[0].crowd.beta, poses, np.concatenate(moving), rest, sampled)
 
 
 class FaceWork:
     """evaluate()'s faces, their inputs read (prepare): run() computes them, in any thread, once."""
 
-    __slots__ = ("_beta", "_poses", "_rest", "_where")
+    __slots__ = ("_beta", "_poses", "_rest", "_where", "sampled")
 
     def __init__(
         self,
@@ -421,18 +427,16 @@ class FaceWork:
         poses: list[PoseWork],
         where: np.ndarray | None,
         rest: tuple[np.ndarray, np.ndarray] | None,
+        sampled: Sequence[tuple[View, FlowBank]] = (),
     ) -> None:
         self._beta, self._poses, self._where, self._rest = beta, poses, where, rest
+        #: (view, bank) for each FlowBank run() samples: what a caller running it in a thread lends (View.lend).
+        self.sampled = tuple(sampled)
 
     @property
     def moves(self) -> bool:
         """Whether any face is computed (else run() is a gather of rest faces)."""
         return bool(self._poses)
-
-    @property
-    def banks(self) -> list[FlowBank]:
-        """The FlowBanks run() samples (see View.lend)."""
-        return [bank for work in self._poses if (bank := work.bank) is not None]
 
     def run(self, fpa32: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """vad (S, 2, 3), fpa (S, 2, 12) float64: evaluate()'s answer. With `fpa32` ((S, 2, 12) float32, e.g.
