@@ -26,10 +26,6 @@ from starlette.responses import Response
 from starlette.types import Scope
 
 from ..core.asymmetry import (
-    BIAS_RANGE,
-    BIAS_VALENCE_WEIGHT_RANGE,
-    DEFAULT_BIAS_VALENCE_WEIGHT,
-    INTER_FACE_RANGE,
     edit,
 )
 from ..core.decimals import round_decimals, round_time
@@ -59,7 +55,7 @@ from .errors import InvalidRequest, describe
 from .fast import AsgiRoute
 from .offload import Offload
 from .openapi import operation_id
-from .plain import Choice, Number, read_faces
+from .plain import FACE_NUMBERS, SYMMETRIC_SOURCE, Choice, Number, read_faces
 from .schemas import (
     AVATAR_ID_PATTERN,
     AvatarBulkRequest,
@@ -287,16 +283,8 @@ def compile_poses(sides: np.ndarray, both: np.ndarray, scalars: np.ndarray) -> n
 
 
 #: The fields of a plainly read AvatarTarget beside its sides (api/plain.py), and the codes of its choices.
-_PLAIN_NUMBERS = (
-    Number("inter_face", 0.0, *INTER_FACE_RANGE),
-    Number("bias", 0.0, *BIAS_RANGE),
-    Number("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT, *BIAS_VALENCE_WEIGHT_RANGE),
-    Number("transition_s", DEFAULT_TRANSITION_S, 0.0, MAX_TRANSITION_S),
-)
-_PLAIN_CHOICES = (
-    Choice("symmetric_source", "left", frozenset(SYMMETRIC_MIX)),
-    Choice("ease", DEFAULT_EASE, frozenset(EASES)),
-)
+_PLAIN_NUMBERS = (*FACE_NUMBERS, Number("transition_s", DEFAULT_TRANSITION_S, 0.0, MAX_TRANSITION_S))
+_PLAIN_CHOICES = (SYMMETRIC_SOURCE, Choice("ease", DEFAULT_EASE, frozenset(EASES)))
 _EASE_CODES: dict[str, int] = {name: ease_code(name) for name in EASES}
 
 

@@ -35,10 +35,6 @@ from pydantic import TypeAdapter, ValidationError
 from starlette.responses import Response
 
 from ..core.asymmetry import (
-    BIAS_RANGE,
-    BIAS_VALENCE_WEIGHT_RANGE,
-    DEFAULT_BIAS_VALENCE_WEIGHT,
-    INTER_FACE_RANGE,
     SYMMETRIC_SOURCES,
     SymmetricSource,
     compose,
@@ -55,7 +51,7 @@ from .face import ERRORS, layering, output_plan
 from .flows import BINARY, wants_binary
 from .offload import Offload
 from .openapi import operation_id
-from .plain import Choice, Number, read_faces
+from .plain import FACE_NUMBERS, SYMMETRIC_SOURCE, read_faces
 from .schemas import Emotion, ErrorBody, FaceRequest, FacesRequest, FacesResponse
 
 #: Bodies of at most this many bytes (~150 faces) are answered on the loop, where they cost less than the hand-off
@@ -226,14 +222,6 @@ def validate(raw: bytes, most: int, chunk: int = VALIDATE_FACES) -> list[FaceReq
 
 # --- Plain batches: read without pydantic models ------------------------------------------------------
 
-#: The fields of a plainly read face beside its sides (api/plain.py).
-_PLAIN_NUMBERS = (
-    Number("inter_face", 0.0, *INTER_FACE_RANGE),
-    Number("bias", 0.0, *BIAS_RANGE),
-    Number("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT, *BIAS_VALENCE_WEIGHT_RANGE),
-)
-_PLAIN_CHOICES = (Choice("symmetric_source", "left", frozenset(SYMMETRIC_SOURCES)),)
-
 
 def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
     """The Batch that validate and Gather make of `raw`, or None when its faces are not all plainly of the common
@@ -246,7 +234,7 @@ def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
     faces = doc.get("faces") if type(doc) is dict and len(doc) == 1 else None
     if type(faces) is not list or not 0 < len(faces) <= most:
         return None
-    plain = read_faces(faces, lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
+    plain = read_faces(faces, lexicon, FACE_NUMBERS, (SYMMETRIC_SOURCE,))  # a face's fields beside its sides
     if plain is None:
         return None
     n = len(faces)

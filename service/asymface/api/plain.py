@@ -5,8 +5,8 @@ pydantic model, then walking the models, cost more than everything else the requ
 the parsed JSON elements of the common shape instead: each side a keyword or a VAD with or without its own
 edits, some number fields and some choice fields, nothing else. It checks them as the wire models do (types
 strictly: an int is a number, a bool or a string is not; every range; exactly one of keyword and vad), with a
-map of a C function (dict.get, type, len, frozenset.issuperset) per column over all elements, never a Python
-step per element.
+map of a C function (dict.get, type, len) or one set union per column over all elements, never a Python step
+per element.
 
 It never words an error: anything it does not read plainly (another field, a bad value, an unknown keyword)
 gives None, and the route then validates the body with its models, which word the error as they always did.
@@ -24,11 +24,19 @@ from typing import Any
 
 import numpy as np
 
-from ..core.asymmetry import DELTA_RANGE, WEIGHT_RANGE
+from ..core.asymmetry import (
+    BIAS_RANGE,
+    BIAS_VALENCE_WEIGHT_RANGE,
+    DEFAULT_BIAS_VALENCE_WEIGHT,
+    DELTA_RANGE,
+    INTER_FACE_RANGE,
+    SYMMETRIC_SOURCES,
+    WEIGHT_RANGE,
+)
 from ..core.errors import UnknownKeyword
 from ..core.lexicon import MAX_KEYWORD_CHARS, Lexicon
 
-__all__ = ["Choice", "Number", "Plain", "read_faces"]
+__all__ = ["FACE_NUMBERS", "SYMMETRIC_SOURCE", "Choice", "Number", "Plain", "read_faces"]
 
 _SIDE = frozenset(("keyword", "vad", "dv", "da", "dd", "weight"))
 _NUMBERS = frozenset((int, float))  # what a strict float field takes (not bool: type(True) is bool)
@@ -55,6 +63,15 @@ class Choice:
     name: str
     default: str
     allowed: frozenset[str]
+
+
+#: The number fields of every face-like element (FaceRequest, AvatarTarget), in this order, and its choice.
+FACE_NUMBERS = (
+    Number("inter_face", 0.0, *INTER_FACE_RANGE),
+    Number("bias", 0.0, *BIAS_RANGE),
+    Number("bias_valence_weight", DEFAULT_BIAS_VALENCE_WEIGHT, *BIAS_VALENCE_WEIGHT_RANGE),
+)
+SYMMETRIC_SOURCE = Choice("symmetric_source", "left", frozenset(SYMMETRIC_SOURCES))
 
 
 @dataclass(frozen=True)
