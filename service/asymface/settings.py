@@ -120,7 +120,7 @@ class Settings(BaseSettings):
     )
     fast_paths: bool = Field(
         True,
-        description="Answer POST/GET /v1/face and GET /v1/avatars/{id} ahead of the middleware stack when it "
+        description="Answer POST/GET /v1/face and GET/PUT /v1/avatars/{id} ahead of the middleware stack when it "
         "would not change the answer; false: every request through it (e.g. for OpenTelemetry tracing).",
     )
     limit_concurrency: int = Field(

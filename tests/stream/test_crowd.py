@@ -322,3 +322,23 @@ def test_a_flow_write_goes_into_the_views_bank_in_place_unless_a_job_reads_that_
     assert bank.flows == before  # the job's bank is untouched
     view.install(job, job.run())
     assert np.array_equal(evaluate([view], 1.8)[1], evaluate([View(c, ids)], 1.8)[1])
+
+
+@pytest.mark.parametrize("ease", ["linear", "smooth", "cubic", "step"])
+def test_pose_at_gives_the_views_pose_to_the_bit_settled_or_not(ease: str) -> None:
+    """Crowd.pose_at skips the View for a settled avatar: the same bits as View.poses, a zero's sign included,
+    at times on both sides of start + span, where t >= settle does not make (t - start) / span >= 1."""
+    c, w = crowd()
+    rng = np.random.default_rng(7)
+    for i in range(300):
+        span = float(rng.choice([0.0, 0.3, 1e-3, 7.1]))
+        pose = rng.uniform(-1.0, 1.0, 10)
+        pose[rng.random(10) < 0.3] = -0.0  # a target's -0.0 and a positive origin: the blend's +0.0
+        start = 1.7e9 + float(rng.uniform(0, 100))
+        w.set("a", Target(pose, span, pose_module.ease_code(ease), None, None), now=start)
+        for t in (start, start + span, np.nextafter(start + span, -np.inf), np.nextafter(start + span, np.inf)):
+            t = float(t)
+            expected = View(c, ["a"]).poses(t)[0]
+            got = c.pose_at("a", t)
+            assert got.tobytes() == expected.tobytes(), (i, span, t)
+    assert c.pose_at("nobody", 5.0).tobytes() == View(c, ["nobody"]).poses(5.0)[0].tobytes()

@@ -52,7 +52,7 @@ from ..stream.views import View, evaluate
 from . import body, face
 from .auth import Keys, key_from_headers
 from .errors import InvalidRequest, describe
-from .fast import AsgiRoute
+from .fast import AsgiRoute, Memo
 from .offload import Offload
 from .openapi import operation_id
 from .plain import FACE_NUMBERS, SYMMETRIC_SOURCE, Choice, Number, read_faces
@@ -290,8 +290,7 @@ _EASE_CODES: dict[str, int] = {name: ease_code(name) for name in EASES}
 
 def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Target]] | None:
     """What parse_bulk gives for `raw`, or None when its avatars are not all plainly of the common shape
-    (api/plain.read_faces: no both, regions or speaking) with valid values and ids; raises nothing. Then
-    parse_bulk reads it, and words its errors."""
+    (plain_targets) with valid ids; raises nothing. Then parse_bulk reads it, and words its errors."""
     try:
         doc = orjson.loads(raw)  # (stricter than pydantic's parser, never looser: what it refuses, parse_bulk reads)
     except orjson.JSONDecodeError:
@@ -302,10 +301,29 @@ def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Targ
     ids = list(avatars)
     if not all(map(_AVATAR_ID.fullmatch, ids)):
         return None
-    plain = read_faces(list(avatars.values()), lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
+    targets = plain_targets(list(avatars.values()), lexicon)
+    return None if targets is None else list(zip(ids, targets, strict=True))
+
+
+def plain_target(raw: bytes, lexicon: Lexicon) -> Target | None:
+    """A PUT /v1/avatars/{id} body's target as parse_target compiles it, or None when it is not plainly of the
+    common shape (plain_targets); raises nothing. Then the route's models read it, and word its errors."""
+    try:
+        doc = orjson.loads(raw)  # (never looser than pydantic's parser: see plain_bulk)
+    except orjson.JSONDecodeError:
+        return None
+    targets = plain_targets([doc], lexicon)
+    return None if targets is None else targets[0]
+
+
+def plain_targets(docs: list[Any], lexicon: Lexicon) -> list[Target] | None:
+    """AvatarTargets (parsed JSON) compiled as parse_target compiles them, all in one compile_poses call, or
+    None unless each is plainly of the common shape (api/plain.read_faces: no both, regions or speaking) with
+    valid values."""
+    plain = read_faces(docs, lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
     if plain is None:
         return None
-    n = len(ids)
+    n = len(docs)
     scalars = np.empty((n, 4))
     scalars[:, 0:3] = plain.numbers[:, 0:3]
     scalars[:, 3] = list(map(SYMMETRIC_MIX.__getitem__, plain.choices[0]))
@@ -313,8 +331,7 @@ def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Targ
     eases = map(_EASE_CODES.__getitem__, plain.choices[1])
     spans = plain.numbers[:, 3].tolist()
     return [
-        (avatar_id, Target(pose[row], span, ease, None, None))
-        for row, (avatar_id, span, ease) in enumerate(zip(ids, spans, eases, strict=True))
+        Target(pose[row], span, ease, None, None) for row, (span, ease) in enumerate(zip(spans, eases, strict=True))
     ]
 
 
@@ -381,27 +398,58 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         if avatar_id == SELF:
             raise InvalidParameter("avatar id", avatar_id, "is reserved for a stream's private avatar")
 
-    async def write(avatar_id: str, make: Callable[[float], AvatarState]) -> Response:
+    async def write(avatar_id: str, make: Callable[[float], AvatarState]) -> bytes:
+        """The write of the state `make` builds for now, and its answer: the avatar's face at the write."""
         stored = await hub.put(make(round_time(hub.now())))
-        return json(face_body(View(hub.crowd, [avatar_id]), stored.start))
+        return orjson.dumps(face_body(View(hub.crowd, [avatar_id]), stored.start), option=_JSON)
 
-    @api.put(
-        "/v1/avatars/{avatar_id}",
-        response_model=AvatarFace,
-        responses=_responses(401, 403, 409, 503),
-        openapi_extra=body.json_body(AvatarTarget),
-        description="The avatar moves from the face it shows now to this target over `transition_s`, with "
-        "`ease`; an avatar that does not exist yet starts from the neutral face. `regions` and `speaking` are "
-        "stored with the avatar and layer its outputs (GET ?outputs=, stream hello outputs); a write without "
-        "them keeps the avatar's. Returns its face now." + _AUTH_NOTE.format(scope="write"),
-    )
+    def json_bytes(out: bytes) -> Response:
+        return Response(out, media_type="application/json")
+
     async def put_avatar(avatar_id: AvatarIdPath, request: Request) -> Response:
         """Set a live avatar's target emotion."""
+        # Served by FastAPI only for what answer_put_avatar passes on (any body not plainly of the common shape).
         keys.check(key_from_headers(request.headers), "write")
         writable(avatar_id)
         req = await body.parse(request, AvatarTarget, settings.max_body_bytes)
         target = parse_target(req.model_dump(exclude_none=True), resolve)
+        return json_bytes(await write(avatar_id, lambda now: hub.crowd.transition(avatar_id, target, now, hub.ttl_s)))
+
+    # What a body reads as, kept: a writer repeats a few bodies (a character's emotions), each a compile.
+    plain_read: Memo[Target] = Memo(lambda scope, raw: plain_target(raw, lexicon))
+
+    async def answer_put_avatar(scope: Scope, raw: bytes) -> bytes | None:
+        # A single write is the game engine's and the push's hot path: FastAPI's dependency solving, pydantic's
+        # model and parse_target's checks cost more than the write itself. The same bytes as put_avatar
+        # (tests/api/test_fast_paths.py); None, with nothing written, for anything not plainly valid.
+        avatar_id: str = scope["path_params"]["avatar_id"]
+        if avatar_id == SELF or not _AVATAR_ID.fullmatch(avatar_id):
+            return None
+        if keys.enabled:
+            keys.check(key_from_headers(Headers(scope=scope)), "write")  # (raises before anything is written)
+        target = plain_read(scope, raw)
+        if target is None:
+            return None
         return await write(avatar_id, lambda now: hub.crowd.transition(avatar_id, target, now, hub.ttl_s))
+
+    api.routes.append(
+        AsgiRoute(
+            "/v1/avatars/{avatar_id}",
+            put_avatar,
+            write=answer_put_avatar,
+            body_limit=settings.max_body_bytes,
+            methods=["PUT"],
+            tags=["avatars"],
+            response_model=AvatarFace,
+            responses=_responses(401, 403, 409, 503),
+            openapi_extra=body.json_body(AvatarTarget),
+            description="The avatar moves from the face it shows now to this target over `transition_s`, with "
+            "`ease`; an avatar that does not exist yet starts from the neutral face. `regions` and `speaking` are "
+            "stored with the avatar and layer its outputs (GET ?outputs=, stream hello outputs); a write without "
+            "them keeps the avatar's. Returns its face now." + _AUTH_NOTE.format(scope="write"),
+            generate_unique_id_function=operation_id,
+        )
+    )
 
     @api.put(
         "/v1/avatars/{avatar_id}/flow",
@@ -424,20 +472,22 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         )
         if req.loop is not None:
             flow = dataclasses.replace(flow, loop=req.loop)
-        return await write(
-            avatar_id,
-            lambda now: hub.crowd.playback(
+        return json_bytes(
+            await write(
                 avatar_id,
-                flow,
-                now,
-                hub.ttl_s,
-                transition_s=req.transition_s,
-                ease=ease_code(req.ease),
-                bias_valence_weight=req.bias_valence_weight,
-                symmetric_mix=SYMMETRIC_MIX[req.symmetric_source],
-                regions=parse_regions(req.regions.model_dump()) if req.regions is not None else None,
-                speaking=req.speaking,
-            ),
+                lambda now: hub.crowd.playback(
+                    avatar_id,
+                    flow,
+                    now,
+                    hub.ttl_s,
+                    transition_s=req.transition_s,
+                    ease=ease_code(req.ease),
+                    bias_valence_weight=req.bias_valence_weight,
+                    symmetric_mix=SYMMETRIC_MIX[req.symmetric_source],
+                    regions=parse_regions(req.regions.model_dump()) if req.regions is not None else None,
+                    speaking=req.speaking,
+                ),
+            )
         )
 
     resting = Resting()

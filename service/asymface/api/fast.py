@@ -1,4 +1,4 @@
-"""The hot routes (POST and GET /v1/face, GET /v1/avatars/{id}) answered ahead of the middleware stack.
+"""The hot routes (POST and GET /v1/face, GET and PUT /v1/avatars/{id}) answered ahead of the middleware stack.
 
 A game engine polls an avatar at 60 Hz; every pass through Starlette's and FastAPI's middleware (error
 handling, telemetry, body limits, the user middleware, exception handlers, routing) costs more than the face
@@ -16,6 +16,11 @@ function `answer(scope, body) -> bytes | None`, and `FastPaths` calls that funct
   an error costs two tries and every answer is the stack's answer, byte for byte
   (tests/api/test_fast_paths.py compares both ways).
 
+A route that writes (PUT /v1/avatars/{id}) has a `write` instead: `async write(scope, body) -> bytes | None`, which
+returns None only before it has changed anything (the stack then does the whole request), and once it writes,
+answers or raises. An error raised after the write began (the hub refused it: 409, 503) also goes to the stack,
+which makes the write again and words the error: one retry of an idempotent PUT, as a client would make.
+
 `ASYMFACE_FAST_PATHS=false` sends every request through the stack, for middleware that must see every request
 (FastAPI's OpenTelemetry tracing, a user's own).
 """
@@ -23,6 +28,7 @@ function `answer(scope, body) -> bytes | None`, and `FastPaths` calls that funct
 from __future__ import annotations
 
 from collections.abc import Awaitable, Callable, Iterable
+from typing import Generic, TypeVar
 
 from fastapi.routing import APIRoute
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -30,13 +36,16 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from .body import read_upto, receive_body
 from .hosts import Plain
 
-__all__ = ["JSON_HEADER", "Answer", "AsgiRoute", "FastPaths", "Memo"]
+__all__ = ["JSON_HEADER", "Answer", "AsgiRoute", "FastPaths", "Memo", "Write"]
 
 #: The Content-Type of every JSON answer of the plain callables.
 JSON_HEADER = (b"content-type", b"application/json")
 
 #: A route's answer: the 200 JSON body, or None to let FastAPI's handling of its endpoint answer.
 Answer = Callable[[Scope, bytes], bytes | None]
+#: A writing route's answer (see above): None before it changes anything, to let FastAPI's handling answer.
+Write = Callable[[Scope, bytes], Awaitable[bytes | None]]
+T = TypeVar("T")
 
 
 class AsgiRoute(APIRoute):
@@ -49,7 +58,8 @@ class AsgiRoute(APIRoute):
     - `length_first`: the header order of the 200 (Content-Length then Content-Type, as Starlette's Response
       sends them; POST /v1/face has always sent the other order);
     - `endpoint_app` is FastAPI's own handling of `endpoint`: where a request goes when `answer` returns None,
-      so that FastAPI validates it and words the error.
+      so that FastAPI validates it and words the error;
+    - `write` instead of `answer`: the route writes (see the module's docstring); never pure.
     """
 
     def __init__(
@@ -57,15 +67,19 @@ class AsgiRoute(APIRoute):
         path: str,
         endpoint: Callable[..., object],
         *,
-        answer: Answer,
+        answer: Answer | None = None,
+        write: Write | None = None,
         body_limit: int | None = None,
         length_first: bool = True,
         pure: bool = False,
         **kwargs: object,
     ) -> None:
+        if (answer is None) == (write is None) or (pure and write is not None):
+            raise ValueError("an AsgiRoute has an answer (pure or not) or a write, not both")
         super().__init__(path, endpoint, **kwargs)  # type: ignore[arg-type]
         self.endpoint_app: ASGIApp = self.app
-        self.answer = Memo(answer) if pure else answer
+        self.answer: Answer = _no_answer if answer is None else Memo(answer) if pure else answer
+        self.write = write
         self.body_limit = body_limit
         self.length_first = length_first
         self.app = self.serve
@@ -77,7 +91,7 @@ class AsgiRoute(APIRoute):
         else:
             body = await receive_body(scope, receive, self.body_limit)
             receive = _replay(body, False, receive)
-        out = self.answer(scope, body)
+        out = self.answer(scope, body) if self.write is None else await self.write(scope, body)
         if out is None:
             await self.endpoint_app(scope, receive, send)
         else:
@@ -93,8 +107,9 @@ class AsgiRoute(APIRoute):
         await send({"type": "http.response.body", "body": out})
 
 
-class Memo:
-    """A pure route's answers by (query string, body): a poll that repeats its request is a dict lookup.
+class Memo(Generic[T]):
+    """A pure route's answers by (query string, body): a poll that repeats its request is a dict lookup. Also
+    what a writing route reads of its body (PUT /v1/avatars/{id}: the compiled target).
 
     Bounded: at most ENTRIES answers of requests up to KEY_BYTES long, the oldest dropped first (a client
     cycling through more distinct requests than that just computes them). Only answers are kept: a request
@@ -106,11 +121,11 @@ class Memo:
 
     __slots__ = ("answer", "answers")
 
-    def __init__(self, answer: Answer) -> None:
+    def __init__(self, answer: Callable[[Scope, bytes], T | None]) -> None:
         self.answer = answer
-        self.answers: dict[tuple[bytes, bytes], bytes] = {}
+        self.answers: dict[tuple[bytes, bytes], T] = {}
 
-    def __call__(self, scope: Scope, body: bytes) -> bytes | None:
+    def __call__(self, scope: Scope, body: bytes) -> T | None:
         query: bytes = scope["query_string"]
         key = (query, body)
         out = self.answers.get(key)
@@ -173,13 +188,19 @@ class FastPaths:
             body, more, refusal = await read_upto(scope, receive, route.body_limit)
         if refusal is None:
             try:
-                out = route.answer(scope, body)
+                write = route.write
+                out = route.answer(scope, body) if write is None else await write(scope, body)
             except Exception:  # the stack answers it again and words the error
                 out = None
             if out is not None:
                 await route.respond(send, out, self.plain.headers)
                 return
         await stack(scope, _replay(body, more, receive), send)
+
+
+def _no_answer(scope: Scope, body: bytes) -> bytes | None:
+    """The `answer` of a writing route, which is never called: its `write` answers."""
+    raise AssertionError("a writing AsgiRoute answers with its write")  # pragma: no cover
 
 
 def _replay(body: bytes, more: bool, receive: Receive) -> Receive:

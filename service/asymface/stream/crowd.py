@@ -263,7 +263,16 @@ class Crowd:
         return [s for s in self._states[1:] if s is not None]
 
     def pose_at(self, avatar_id: str, t: float) -> np.ndarray:
-        """(10,) float64: the pose the avatar shows at t (neutral when absent)."""
+        """(10,) float64: the pose the avatar shows at t (neutral when absent), View.poses' to the bit."""
+        state = self.get(avatar_id)
+        if state is not None and state.flow is None:
+            # A settled avatar (a new write's usual origin) without a View: PoseWork's weight u is 1 exactly when
+            # since / span >= 1 (or since >= 0 for no span), every ease gives w = 1.0 at u = 1, and its blend is
+            # then target * 1.0 + origin * 0.0, which differs from the target only in the sign of a zero.
+            since, span = t - state.start, state.transition_s
+            if (since / span >= 1.0) if span > 0.0 else since >= 0.0:
+                settled: np.ndarray = state.target * 1.0 + state.origin * 0.0
+                return settled
         pose: np.ndarray = View(self, [avatar_id]).poses(t)[0]
         return pose
 
