@@ -2,8 +2,8 @@
 
 - polls and single faces (POST and GET /v1/face, GET /v1/avatars/{id}): req/s / a bare FastAPI GET's;
 - a batch (POST /v1/faces, 1,000 faces): faces/s / single POST /v1/face req/s;
-- bulk writes (PUT /v1/avatars, 20,000 avatars): avatars/s / single PUT /v1/avatars/{id} req/s, on the memory hub
-  and, when redis-server is on PATH, on the Redis hub.
+- bulk writes (PUT /v1/avatars, 20,000 avatars): avatars/s / req/s of single PUT /v1/avatars/{id} of different
+  bodies, on the memory hub and, when redis-server is on PATH, on the Redis hub.
 
 Only the harness lives here (servers, load generator, report); the reference apps are in baseline.py.
 Absolute req/s depend on the machine and on what else runs on it, so the figures that mean something
@@ -69,6 +69,8 @@ AVATAR_BODY = b'{"left":{"keyword":"sad"},"right":{"keyword":"happy"},"transitio
 MOVING_BODY = b'{"left":{"keyword":"sad"},"right":{"keyword":"happy"},"transition_s":3600}'
 DISTINCT = 20_000  # distinct requests of the "-new" targets: more than api/fast.Memo keeps
 DISTINCT_POST = b'{"left":{"keyword":"neutral"},"right":{"keyword":"happy"},"bias":-0.{n}}'
+#: A write whose body no earlier request had (past the fast path's memo of bodies): each one compiled.
+DISTINCT_PUT = b'{"left":{"vad":[-0.{n},0.2,0.1]},"right":{"keyword":"happy"},"transition_s":0}'
 
 
 def _batch_body() -> bytes:
@@ -77,8 +79,9 @@ def _batch_body() -> bytes:
 
 
 def _bulk_body() -> bytes:
-    avatar = json.loads(AVATAR_BODY)
-    return json.dumps({"avatars": {f"b{i}": avatar for i in range(BULK_AVATARS)}}, separators=(",", ":")).encode()
+    """BULK_AVATARS avatars, each with a body of DISTINCT_PUT's (all different, as text-derived VADs are)."""
+    avatars = {f"b{i}": json.loads(DISTINCT_PUT.replace(b"{n}", b"%05d" % i)) for i in range(BULK_AVATARS)}
+    return json.dumps({"avatars": avatars}, separators=(",", ":")).encode()
 
 
 @dataclass(frozen=True)
@@ -191,9 +194,28 @@ TARGETS = {
             connections=8,
         ),
         Target("put-one", "PUT /v1/avatars/{id}", "asymface", "PUT", "/v1/avatars/one", AVATAR_BODY),
-        _bulk_put("put-bulk", f"PUT /v1/avatars x{BULK_AVATARS:,}", "asymface", per="put-one"),
-        Target("put-one-redis", "PUT one, Redis hub", "asymface-redis", "PUT", "/v1/avatars/one", AVATAR_BODY),
-        _bulk_put("put-bulk-redis", f"PUT x{BULK_AVATARS:,}, Redis hub", "asymface-redis", per="put-one-redis"),
+        # The bulk's avatars are all different, so it is divided by single PUTs of different bodies (as the
+        # batch is by post-face-new): 20,000 single writes of those bodies would get nothing from the memo.
+        Target(
+            "put-one-new",
+            "PUT /v1/avatars/{id}, each new",
+            "asymface",
+            "PUT",
+            "/v1/avatars/one",
+            DISTINCT_PUT,
+            distinct=DISTINCT,
+        ),
+        _bulk_put("put-bulk", f"PUT /v1/avatars x{BULK_AVATARS:,}", "asymface", per="put-one-new"),
+        Target(
+            "put-one-redis-new",
+            "PUT one, Redis hub, each new",
+            "asymface-redis",
+            "PUT",
+            "/v1/avatars/one",
+            DISTINCT_PUT,
+            distinct=DISTINCT,
+        ),
+        _bulk_put("put-bulk-redis", f"PUT x{BULK_AVATARS:,}, Redis hub", "asymface-redis", per="put-one-redis-new"),
     )
 }
 REDIS_TARGETS = {name for name, t in TARGETS.items() if SERVERS[t.server].redis}

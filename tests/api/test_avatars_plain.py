@@ -16,7 +16,7 @@ from asymface.api.avatars import bulk_answer, parse_bulk, plain_bulk
 from asymface.core.errors import AsymfaceError
 from asymface.core.lexicon import build_lexicon
 from asymface.stream.crowd import AvatarState
-from asymface.stream.pose import Target
+from asymface.stream.pose import Targets
 
 from .test_faces_plain import FACE_FIELDS, side
 
@@ -24,30 +24,37 @@ LEXICON = build_lexicon("")
 LIMIT = 1000
 
 
-def reference(raw: bytes) -> list[tuple[str, Target]] | None:
+def reference(raw: bytes) -> Targets | None:
     try:
         return parse_bulk(raw, LEXICON.resolve, LIMIT)
     except (ValueError, AsymfaceError):  # pydantic's ValidationError is a ValueError
         return None
 
 
-def assert_same(raw: bytes) -> list[tuple[str, Target]] | None:
+def assert_same(raw: bytes) -> Targets | None:
     plain = plain_bulk(raw, LEXICON, LIMIT)
     if plain is None:
         return None
     ref = reference(raw)
     assert ref is not None, f"plain_bulk accepted what the wire models refuse: {raw[:200]!r}"
-    assert [i for i, _ in plain] == [i for i, _ in ref]
-    for (_, mine), (_, theirs) in zip(plain, ref, strict=True):
-        assert mine.pose.tobytes() == theirs.pose.tobytes()
-        assert not mine.pose.flags.writeable
+    assert plain.ids == ref.ids
+    assert plain.poses.tobytes() == ref.poses.tobytes() and not plain.poses.flags.writeable
+    assert (plain.spans, plain.eases, plain.regions, plain.speaking) == (
+        ref.spans,
+        ref.eases,
+        ref.regions,
+        ref.speaking,
+    )
+    assert {type(span) for span in plain.spans} == {float}
+    for i in range(len(plain)):  # and one by one, as Targets
+        mine, theirs = plain.target(i), ref.target(i)
+        assert mine.pose.tobytes() == theirs.pose.tobytes() and not mine.pose.flags.writeable
         assert (mine.transition_s, mine.ease, mine.regions, mine.speaking) == (
             theirs.transition_s,
             theirs.ease,
             theirs.regions,
             theirs.speaking,
         )
-        assert type(mine.transition_s) is float
     return plain
 
 

@@ -275,8 +275,9 @@ def test_a_bulk_upsert_stores_what_upserts_one_by_one_store() -> None:
                 f"a{i % 30}", flow(doc), 1.0, TTL, transition_s=0.5, ease=1, bias_valence_weight=0.5, symmetric_mix=1
             )
         else:
+            layered = {"regions": {"mouth": i / 40}} if i % 4 == 1 else {}  # some of them layered, most not
             state = scratch.transition(
-                f"a{i % 30}", target("happy", "angry", bias=i / 50, transition_s=i / 10), 1.0, TTL
+                f"a{i % 30}", target("happy", "angry", bias=i / 50, transition_s=i / 10, **layered), 1.0, TTL
             )
         states.append(state.with_rev(i + 1))
     states.append(states[5].with_rev(2))  # older than the state a5 holds by then: not applied
@@ -342,3 +343,13 @@ def test_pose_at_gives_the_views_pose_to_the_bit_settled_or_not(ease: str) -> No
             got = c.pose_at("a", t)
             assert got.tobytes() == expected.tobytes(), (i, span, t)
     assert c.pose_at("nobody", 5.0).tobytes() == View(c, ["nobody"]).poses(5.0)[0].tobytes()
+
+
+def test_a_state_is_stamped_in_place_before_it_is_written_and_copied_after() -> None:
+    c, _ = crowd()
+    fresh = c.transition("a", target("happy"), 1.0, TTL)
+    written = fresh.with_rev(3)
+    assert written is fresh and written.rev == 3  # rev 0: nobody but its writer has it
+    again = written.with_rev(4)
+    assert again is not written and (written.rev, again.rev) == (3, 4)
+    assert again.__dict__ == {**written.__dict__, "rev": 4}

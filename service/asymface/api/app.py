@@ -127,8 +127,19 @@ def factory() -> FastAPI:
     The objects made at start (the lexicon, the profiles, the routes: hundreds of thousands with a real
     lexicon) are frozen out of the cyclic collector: a full collection then scans only what requests and
     streams made since, instead of holding the GIL for tens of ms over everything, every thread included.
+
+    The collector's thresholds are GC_THRESHOLDS, not Python's (700, 10, 10): a bulk write of 20,000 avatars
+    allocates ~200,000 containers, which at 700 set off ~300 young and ~30 middle collections, each scanning
+    what two such writes in flight hold (measured: 15% of a bulk write's CPU with two in flight). A young
+    collection of 20,000 objects takes well under a millisecond, which no stream's frame notices.
     """
     app = create_app(Settings())
     gc.collect()
     gc.freeze()
+    gc.set_threshold(*GC_THRESHOLDS)
     return app
+
+
+#: gc.set_threshold in factory(): allocations between young collections, young collections per middle one,
+#: middle collections per full one (which Python runs only when it would scan 25% more than the last one did).
+GC_THRESHOLDS = (20_000, 20, 20)

@@ -15,6 +15,7 @@ import re
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from itertools import chain, repeat
+from operator import attrgetter
 from typing import Annotated, Any
 
 import numpy as np
@@ -35,7 +36,7 @@ from ..core.lexicon import Lexicon
 from ..core.retarget import REGIONS, Profile
 from ..hub.base import APPLY_SLICE, Hub
 from ..settings import Settings
-from ..stream.crowd import AvatarState, Crowd, UnknownAvatar
+from ..stream.crowd import AvatarState, UnknownAvatar
 from ..stream.outputs import Output, OutputPlan, layer, parse_regions
 from ..stream.pose import (
     DEFAULT_TRANSITION_S,
@@ -44,6 +45,7 @@ from ..stream.pose import (
     SYMMETRIC_MIX,
     Resolver,
     Target,
+    Targets,
     ease_code,
     parse_target,
 )
@@ -197,7 +199,7 @@ def _relocated(errors: Sequence[Any]) -> list[dict[str, Any]]:
     return out
 
 
-def parse_bulk(raw: bytes, resolve: Resolver, limit: int) -> list[tuple[str, Target]]:
+def parse_bulk(raw: bytes, resolve: Resolver, limit: int) -> Targets:
     """A PUT /v1/avatars body, every element validated and compiled (nothing is written before all are).
 
     Thread-safe and pure (the resolver reads the lexicon only): the route runs it off the event loop.
@@ -219,7 +221,7 @@ def parse_bulk(raw: bytes, resolve: Resolver, limit: int) -> list[tuple[str, Tar
     ids = [avatar_id for avatar_id, _ in items]
     if SELF in avatars:
         raise InvalidParameter(bulk_location(SELF), SELF, "is reserved for a stream's private avatar")
-    return list(zip(ids, compile_targets(ids, models, resolve), strict=True))
+    return Targets.of(ids, compile_targets(ids, models, resolve))
 
 
 def compile_targets(ids: Sequence[str], models: Sequence[AvatarTarget], resolve: Resolver) -> list[Target]:
@@ -288,7 +290,7 @@ _PLAIN_CHOICES = (SYMMETRIC_SOURCE, Choice("ease", DEFAULT_EASE, frozenset(EASES
 _EASE_CODES: dict[str, int] = {name: ease_code(name) for name in EASES}
 
 
-def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Target]] | None:
+def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> Targets | None:
     """What parse_bulk gives for `raw`, or None when its avatars are not all plainly of the common shape
     (plain_targets) with valid ids; raises nothing. Then parse_bulk reads it, and words its errors."""
     try:
@@ -301,8 +303,7 @@ def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> list[tuple[str, Targ
     ids = list(avatars)
     if not all(map(_AVATAR_ID.fullmatch, ids)):
         return None
-    targets = plain_targets(list(avatars.values()), lexicon)
-    return None if targets is None else list(zip(ids, targets, strict=True))
+    return plain_targets(ids, list(avatars.values()), lexicon)
 
 
 def plain_target(raw: bytes, lexicon: Lexicon) -> Target | None:
@@ -312,14 +313,14 @@ def plain_target(raw: bytes, lexicon: Lexicon) -> Target | None:
         doc = orjson.loads(raw)  # (never looser than pydantic's parser: see plain_bulk)
     except orjson.JSONDecodeError:
         return None
-    targets = plain_targets([doc], lexicon)
-    return None if targets is None else targets[0]
+    targets = plain_targets([""], [doc], lexicon)
+    return None if targets is None else targets.target(0)
 
 
-def plain_targets(docs: list[Any], lexicon: Lexicon) -> list[Target] | None:
-    """AvatarTargets (parsed JSON) compiled as parse_target compiles them, all in one compile_poses call, or
-    None unless each is plainly of the common shape (api/plain.read_faces: no both, regions or speaking) with
-    valid values."""
+def plain_targets(ids: list[str], docs: list[Any], lexicon: Lexicon) -> Targets | None:
+    """The avatars `ids`' AvatarTargets (parsed JSON) compiled as parse_target compiles them, all in one
+    compile_poses call, or None unless each is plainly of the common shape (api/plain.read_faces: no both,
+    regions or speaking) with valid values."""
     plain = read_faces(docs, lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
     if plain is None:
         return None
@@ -328,47 +329,27 @@ def plain_targets(docs: list[Any], lexicon: Lexicon) -> list[Target] | None:
     scalars[:, 0:3] = plain.numbers[:, 0:3]
     scalars[:, 3] = list(map(SYMMETRIC_MIX.__getitem__, plain.choices[0]))
     pose = compile_poses(plain.sides, np.zeros((n, 4)), scalars)
-    eases = map(_EASE_CODES.__getitem__, plain.choices[1])
-    spans = plain.numbers[:, 3].tolist()
-    return [
-        Target(pose[row], span, ease, None, None) for row, (span, ease) in enumerate(zip(spans, eases, strict=True))
-    ]
-
-
-def transitions(crowd: Crowd, targets: Sequence[tuple[str, Target]], now: float, ttl: float) -> list[AvatarState]:
-    """crowd.transition of each (id, target) at `now`, with every origin from ONE View.poses call.
-
-    The same states as crowd.transition one by one (a test compares the faces), whose pose_at costs a View
-    and a blend per avatar, which a bulk write of thousands would pay thousands of times. A candidate to move
-    beside Crowd.transition in stream/crowd.py (as Crowd.transitions).
-    """
-    ids = [avatar_id for avatar_id, _ in targets]
-    origins = np.ascontiguousarray(View(crowd, ids).poses(now)) if ids else np.zeros((0, 10))
-    origins.setflags(write=False)
-    expires = now + ttl
-    layering, moving = crowd.layering, AvatarState.moving
-    out = []
-    for (avatar_id, target), origin in zip(targets, origins, strict=True):
-        regions, speaking = layering(avatar_id, target.regions, target.speaking)
-        out.append(
-            moving(avatar_id, now, target.transition_s, target.ease, origin, target.pose, expires, regions, speaking)
-        )
-    return out
+    return Targets(ids, pose, plain.numbers[:, 3].tolist(), list(map(_EASE_CODES.__getitem__, plain.choices[1])))
 
 
 def bulk_answer(stored: Sequence[AvatarState]) -> bytes:
     """PUT /v1/avatars' answer, `{"avatars": {id: {"rev", "until"}}, "count": n}`, as orjson writes that dict,
-    without a dict per avatar: an id matches AVATAR_ID_PATTERN (no character to escape), and the revs and the
-    untils are each written by one orjson call over all of them, then cut at their commas."""
+    without a dict per avatar: an id matches AVATAR_ID_PATTERN (no character to escape), and each distinct
+    (rev, until) is written once (a bulk write has one rev, and one until per transition_s it uses)."""
     if not stored:
         return b'{"avatars":{},"count":0}'
-    settles = [s.settle for s in stored]
-    untils = orjson.dumps([round_time(t) if math.isfinite(t) else None for t in settles])[1:-1].split(b",")
-    revs = orjson.dumps([s.rev for s in stored])[1:-1].split(b",")
+    keys = list(zip(map(_REV, stored), map(_SETTLE, stored), strict=True))
+    tails = {
+        (rev, settle): b'":{"rev":%d,"until":%b},'
+        % (rev, orjson.dumps(round_time(settle) if math.isfinite(settle) else None))
+        for rev, settle in set(keys)
+    }
     ids = [s.id.encode() for s in stored]
-    p0, p1, p2, p3 = map(repeat, (b'"', b'":{"rev":', b',"until":', b"},"))
-    joined = b"".join(chain.from_iterable(zip(p0, ids, p1, revs, p2, untils, p3, strict=False)))  # endless repeats
+    joined = b"".join(chain.from_iterable(zip(repeat(b'"'), ids, map(tails.__getitem__, keys))))
     return b'{"avatars":{' + joined[:-1] + b'},"count":%d}' % len(stored)
+
+
+_REV, _SETTLE = attrgetter("rev"), attrgetter("settle")
 
 
 def _inline_body(model: type[BaseModel]) -> dict[str, Any]:
@@ -386,7 +367,7 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
     bulk = Offload("bulk-avatars", 1, 4)
     resolve: Resolver = lexicon.resolve
 
-    def read_bulk(raw: bytes) -> list[tuple[str, Target]]:
+    def read_bulk(raw: bytes) -> Targets:
         """A bulk body's targets: read plainly when it can be, else by the models (which word its errors)."""
         most = settings.max_bulk_avatars
         return plain_bulk(raw, lexicon, most) or parse_bulk(raw, resolve, most)
@@ -590,7 +571,7 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         for i in range(0, len(targets), APPLY_SLICE):
             if i:
                 await asyncio.sleep(0)
-            states += transitions(hub.crowd, targets[i : i + APPLY_SLICE], now, hub.ttl_s)
+            states += hub.crowd.transitions(targets, now, hub.ttl_s, i, i + APPLY_SLICE)
         stored = await hub.put_many(states)
         return Response(bulk_answer(stored), media_type="application/json")
 

@@ -115,7 +115,7 @@ class Hub(ABC):
         """crowd.check_room for a whole write: TooManyAvatars if its new ids would exceed max_avatars."""
         limit = self.crowd.max_avatars
         if limit is not None:
-            fresh = sum(state.id not in self.crowd for state in states)
+            fresh = self.crowd.count_new([state.id for state in states])
             if fresh and len(self.crowd) + fresh > limit:
                 raise TooManyAvatars(limit)
 

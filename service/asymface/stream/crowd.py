@@ -30,10 +30,12 @@ from __future__ import annotations
 
 import itertools
 import math
+import operator
 import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
+from itertools import repeat
 
 import numpy as np
 
@@ -41,7 +43,7 @@ from ..core.errors import AsymfaceError, InvalidParameter
 from ..core.flows import Flow
 from ..core.mapping import check_beta
 from .outputs import DEFAULT_REGIONS, Regions4
-from .pose import NEUTRAL_POSE, POSE_SIZE, Target, faces
+from .pose import NEUTRAL_POSE, POSE_SIZE, Target, Targets, faces
 from .views import View
 
 __all__ = [
@@ -143,8 +145,13 @@ class AvatarState:
         return state
 
     def with_rev(self, rev: int) -> AvatarState:
-        """This state as written at revision `rev` (a copy: states never change). What dataclasses.replace
-        gives, without its re-validation of every field: the hub stamps whole bulk writes with it."""
+        """This state as written at revision `rev`: what dataclasses.replace gives, without its re-validation of
+        every field (the hub stamps whole bulk writes with it). A state not yet written (rev 0, as transition and
+        playback make it) is its writer's own, which no reader has seen: it is stamped in place and returned,
+        not copied. A written state is copied: once written, states never change."""
+        if self.rev == 0:
+            object.__setattr__(self, "rev", rev)
+            return self
         stamped = object.__new__(AvatarState)
         stamped.__dict__.update(self.__dict__)
         object.__setattr__(stamped, "rev", rev)
@@ -224,6 +231,10 @@ class Crowd:
 
     def __contains__(self, avatar_id: object) -> bool:
         return avatar_id in self._index
+
+    def count_new(self, ids: Sequence[str]) -> int:
+        """How many of `ids` the crowd does not hold (with repeats)."""
+        return len(ids) - sum(map(self._index.__contains__, ids))
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._index)
@@ -309,6 +320,28 @@ class Crowd:
             regions=regions,
             speaking=speaking,
         )
+
+    def transitions(
+        self, targets: Targets, now: float, ttl: float, lo: int = 0, hi: int | None = None
+    ) -> list[AvatarState]:
+        """transition() of avatars lo:hi of `targets` (a bulk write) at `now`, with every origin from ONE View.poses
+        call: the same states (tests/api/test_avatars_bulk.py reads them back as single writes), where pose_at would
+        cost a View and a blend per moving avatar, thousands of times."""
+        ids = targets.ids[lo:hi]
+        if not ids:
+            return []
+        origins = np.ascontiguousarray(View(self, ids).poses(now))
+        origins.setflags(write=False)
+        expires = now + ttl
+        regions = repeat(None) if targets.regions is None else targets.regions[lo:hi]
+        speaking = repeat(None) if targets.speaking is None else targets.speaking[lo:hi]
+        layering, moving = self.layering, AvatarState.moving
+        columns = (ids, origins, targets.poses[lo:hi], targets.spans[lo:hi], targets.eases[lo:hi], regions, speaking)
+        out = []
+        for avatar_id, origin, pose, span, ease, given_regions, given_speaking in zip(*columns, strict=False):
+            layered, speaks = layering(avatar_id, given_regions, given_speaking)
+            out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks))
+        return out
 
     def playback(
         self,
@@ -416,8 +449,8 @@ class Crowd:
             vad, fpa = faces(np.array([_rest_pose(state) for state in written]), self.beta)
             self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
             return
-        self.origin[rows] = np.array([state.origin for state in written])
-        self.target[rows] = np.array([state.target for state in written])
+        self.origin[rows] = _stacked([state.origin for state in written])
+        target = self.target[rows] = _stacked([state.target for state in written])
         self.start[rows] = [state.start for state in written]
         self.span[rows] = [state.transition_s for state in written]
         self.ease[rows] = [state.ease for state in written]
@@ -426,9 +459,14 @@ class Crowd:
         self.expires[rows] = [state.expires for state in written]
         self.has_flow[rows] = [state.flow is not None for state in written]
         self.flow_serial[rows] = [serial for _, serial in final.values()]
-        self.regions[rows] = np.array([state.regions for state in written], dtype=np.float64).reshape(len(rows), -1)
+        regions = [state.regions for state in written]
+        if all(map(operator.is_, regions, repeat(regions[0]))):  # (a bulk write's usual case: DEFAULT_REGIONS)
+            self.regions[rows] = regions[0]
+        else:
+            self.regions[rows] = np.array(regions, dtype=np.float64).reshape(len(rows), -1)
         self.speaking[rows] = [state.speaking for state in written]
-        rest = np.array([_rest_pose(state) for state in written])
+        # Without flows, the rest poses are the targets (_rest_pose): stacked once.
+        rest = _stacked([_rest_pose(state) for state in written]) if self.has_flow[rows].any() else target
         vad, fpa = faces(rest, self.beta)
         self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
 
@@ -557,6 +595,11 @@ _ROW_BY_ROW = 8
 def _column_major(capacity: int) -> np.ndarray:
     """(capacity, 10) float64 zeros, column-major."""
     return np.zeros((POSE_SIZE, capacity)).T
+
+
+def _stacked(poses: list[np.ndarray]) -> np.ndarray:
+    """(n, 10) from n (10,) poses: np.array's, a third faster for thousands of small arrays."""
+    return np.concatenate(poses).reshape(len(poses), POSE_SIZE)
 
 
 def _rest_pose(state: AvatarState) -> np.ndarray:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +64,7 @@ __all__ = [
     "SYMMETRIC_MIX",
     "Resolver",
     "Target",
+    "Targets",
     "blend",
     "blended_faces",
     "ease_code",
@@ -287,6 +288,45 @@ class Target:
     ease: int = EASES.index(DEFAULT_EASE)
     regions: Regions4 | None = None
     speaking: bool | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Targets:
+    """Many avatars' new faces column by column (a bulk write), without a Target object each: ids, poses (n, 10)
+    float64 read-only, transition_s and ease codes; regions and speaking per avatar, or None when every one
+    is None (the common case, nothing to layer anew)."""
+
+    ids: list[str]
+    poses: np.ndarray
+    spans: list[float]
+    eases: list[int]
+    regions: list[Regions4 | None] | None = None
+    speaking: list[bool | None] | None = None
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    @classmethod
+    def of(cls, ids: Sequence[str], targets: Sequence[Target]) -> Targets:
+        """The columns of (id, Target) pairs."""
+        poses = np.array([t.pose for t in targets], dtype=np.float64).reshape(len(targets), POSE_SIZE)
+        poses.setflags(write=False)
+        regions = [t.regions for t in targets]
+        speaking = [t.speaking for t in targets]
+        return cls(
+            list(ids),
+            poses,
+            [t.transition_s for t in targets],
+            [t.ease for t in targets],
+            None if all(r is None for r in regions) else regions,
+            None if all(s is None for s in speaking) else speaking,
+        )
+
+    def target(self, i: int) -> Target:
+        """Avatar i's Target."""
+        regions = None if self.regions is None else self.regions[i]
+        speaking = None if self.speaking is None else self.speaking[i]
+        return Target(self.poses[i], self.spans[i], self.eases[i], regions, speaking)
 
 
 _TARGET_FIELDS = (
