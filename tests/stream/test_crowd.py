@@ -10,6 +10,7 @@ import pytest
 
 from asymface.core.asymmetry import compose
 from asymface.core.flows import Flow, render
+from asymface.stream import crowd as crowd_module
 from asymface.stream import pose as pose_module
 from asymface.stream.crowd import Crowd, TooManyAvatars, check_avatar_id
 from asymface.stream.pose import Target, faces
@@ -353,3 +354,46 @@ def test_a_state_is_stamped_in_place_before_it_is_written_and_copied_after() -> 
     again = written.with_rev(4)
     assert again is not written and (written.rev, again.rev) == (3, 4)
     assert again.__dict__ == {**written.__dict__, "rev": 4}
+
+
+def test_prune_drops_exactly_the_expired_whatever_the_order_of_writes_and_drops() -> None:
+    """prune skips its scan before the earliest expiry it knows of: against a plain model of who expires when."""
+    rng = np.random.default_rng(11)
+    c, w = crowd()
+    alive: dict[str, float] = {}  # id -> expires
+    now = 0.0
+    for _ in range(600):
+        action = rng.random()
+        if action < 0.5:
+            avatar_id = f"a{rng.integers(40)}"
+            state = dataclasses.replace(
+                c.transition(avatar_id, target("happy"), now, TTL), expires=now + rng.uniform(0, 5)
+            )
+            w.put(state)
+            alive[avatar_id] = state.expires
+        elif action < 0.6 and alive:
+            avatar_id = sorted(alive)[rng.integers(len(alive))]
+            assert c.remove(avatar_id)
+            del alive[avatar_id]
+        else:
+            now += float(rng.uniform(0, 1))
+            gone = sorted(c.prune(now))
+            assert gone == sorted(i for i, e in alive.items() if e <= now)
+            alive = {i: e for i, e in alive.items() if e > now}
+        assert sorted(c) == sorted(alive)
+
+
+def test_rest_faces_kept_by_pose_are_the_faces_computed(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Crowd._rest_faces keeps few rows' rest faces by pose bits: the same faces as a compose of each, hit or
+    miss, and past its bound (made small here) too."""
+    monkeypatch.setattr(crowd_module, "REST_FACES_KEPT", 5)
+    c, w = crowd()
+    rng = np.random.default_rng(5)
+    poses = [target(word, bias=float(b)).pose for word in ("happy", "sad", "angry") for b in rng.uniform(-1, 1, 3)]
+    for i in range(120):
+        pose = poses[i % len(poses)] if i % 5 else np.concatenate((rng.uniform(-1, 1, 8), rng.uniform(0, 1, 2)))
+        w.set(f"a{i % 7}", Target(pose, 0.0, 0, None, None), now=float(i))
+        row = c.row(f"a{i % 7}")
+        vad, fpa = faces(pose[None], BETA)
+        assert c.rest_vad[row].tobytes() == vad[0].tobytes() and c.rest_fpa[row].tobytes() == fpa[0].tobytes()
+        assert len(c._kept_faces) <= 5

@@ -199,6 +199,7 @@ class Crowd:
         self._watchers: set[Watcher] = set()
         self._sorted_ids: list[str] = []
         self._sorted_generation = -1
+        self._kept_faces: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # rest pose bits -> (vad, fpa): _rest_faces
         self._allocate(max(capacity, 2))
 
     def _allocate(self, capacity: int) -> None:
@@ -213,6 +214,7 @@ class Crowd:
         self.settle = np.zeros(capacity)
         self.flow_end = np.full(capacity, math.inf)
         self.expires = np.full(capacity, math.inf)
+        self._expiry_floor = math.inf  # at most the earliest expiry held: prune before it has nothing to scan for
         self.has_flow = np.zeros(capacity, dtype=bool)
         self.flow_serial = np.zeros(capacity, dtype=np.int64)
         self.regions = np.ones((capacity, len(DEFAULT_REGIONS)))
@@ -442,12 +444,12 @@ class Crowd:
                 self.settle[row] = state.settle
                 self.flow_end[row] = state.flow_end
                 self.expires[row] = state.expires
+                self._expiry_floor = min(self._expiry_floor, state.expires)
                 self.has_flow[row] = state.flow is not None
                 self.flow_serial[row] = serial
                 self.regions[row] = state.regions
                 self.speaking[row] = state.speaking
-            vad, fpa = faces(np.array([_rest_pose(state) for state in written]), self.beta)
-            self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
+            self.rest_vad[rows], self.rest_fpa[rows] = self._rest_faces([_rest_pose(state) for state in written])
             return
         self.origin[rows] = _stacked([state.origin for state in written])
         target = self.target[rows] = _stacked([state.target for state in written])
@@ -456,7 +458,8 @@ class Crowd:
         self.ease[rows] = [state.ease for state in written]
         self.settle[rows] = [state.settle for state in written]
         self.flow_end[rows] = [state.flow_end for state in written]
-        self.expires[rows] = [state.expires for state in written]
+        expires = self.expires[rows] = [state.expires for state in written]
+        self._expiry_floor = min(self._expiry_floor, min(expires))
         self.has_flow[rows] = [state.flow is not None for state in written]
         self.flow_serial[rows] = [serial for _, serial in final.values()]
         regions = [state.regions for state in written]
@@ -469,6 +472,22 @@ class Crowd:
         rest = _stacked([_rest_pose(state) for state in written]) if self.has_flow[rows].any() else target
         vad, fpa = faces(rest, self.beta)
         self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
+
+    def _rest_faces(self, poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """faces() of a few rest poses, each kept by its bits: a writer repeats a character's few targets, and one
+        compose costs more than the rest of a single write. compose works pose by pose, so a face kept is the
+        face computed, bit for bit. At most REST_FACES_KEPT poses, the oldest dropped first."""
+        kept = self._kept_faces
+        keys = [pose.tobytes() for pose in poses]
+        missing = [i for i, key in enumerate(keys) if key not in kept]
+        if missing:
+            vad, fpa = faces(np.array([poses[i] for i in missing]), self.beta)
+            for j, i in enumerate(missing):
+                if len(kept) >= REST_FACES_KEPT:
+                    del kept[next(iter(kept))]
+                kept[keys[i]] = (vad[j], fpa[j])
+        found = [kept[key] for key in keys]
+        return np.array([v for v, _ in found]), np.array([f for _, f in found])
 
     def remove(self, avatar_id: str, rev: int | None = None) -> bool:
         """Drop the avatar (unless `rev` is older than the state held); True if it was dropped."""
@@ -483,12 +502,20 @@ class Crowd:
         return True
 
     def prune(self, now: float) -> list[str]:
-        """Drop the avatars expired at `now`; returns their ids."""
+        """Drop the avatars expired at `now`; returns their ids.
+
+        Every write prunes first (the memory hub's), so this is O(1) until the earliest expiry: only then are the
+        expiries scanned, and their minimum kept for the next call (writes can only lower it, drops raise it).
+        """
+        if now < self._expiry_floor:
+            return []
         n = len(self._states)
         expired = np.flatnonzero(self.expires[1:n] <= now) + 1
         ids = [self._id_of(int(row)) for row in expired]
         for avatar_id in ids:
             self._drop(self._index[avatar_id])
+        n = len(self._states)
+        self._expiry_floor = float(self.expires[1:n].min()) if n > 1 else math.inf
         return ids
 
     def replace(self, states: Iterable[AvatarState]) -> None:
@@ -590,6 +617,8 @@ class Crowd:
 
 #: Crowd._store writes up to this many rows one by one (see there).
 _ROW_BY_ROW = 8
+#: Rest faces Crowd._rest_faces keeps, by pose: ~0.5 KB each.
+REST_FACES_KEPT = 1024
 
 
 def _column_major(capacity: int) -> np.ndarray:
