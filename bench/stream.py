@@ -28,8 +28,9 @@ Scenarios:
 - crowd: one connection subscribed to 20,000 avatars at 60 Hz (loaded through Redis), all moving (long
   transitions), all playing looping flows, and all at rest; missed ticks (goal < 1%) and server CPU in cores
   (all threads: above 1.00 the server used more than one core).
-- latency: PUT -> the first frame showing it, p50/p99 over n samples (250 with --quick, 600 without), on one
-  instance (memory hub) and across two instances through Redis (goal: one tick + 5 ms at p99, 21.7 ms).
+- latency: PUT -> the first frame showing it, p50/p99 over n samples (3 alternating rounds of 90 with --quick,
+  of 200 without), on one instance (memory hub) and across two instances through Redis (goal: one tick + 5 ms at
+  p99, 21.7 ms); ratios to the bare push baseline: the medians of each round's ratio.
 
 How fanout judges N (the same for both servers):
 - Search: N goes up by STRIDE from STRIDE to the first N not sustained, then bisects between the last sustained
@@ -1136,39 +1137,68 @@ async def latency_run(put_port: int, watch_port: int, count: int, budget_s: floa
     return samples
 
 
+#: Rounds of the latency legs; each round runs every leg once, in an order rotated every round.
+LATENCY_ROUNDS = 3
+
+
 def latency(quick: bool) -> dict[str, Any]:
-    count, budget = (250, 10.0) if quick else (600, 30.0)
-    out: dict[str, Any] = {}
-    floors: dict[str, dict[str, float]] = {}
-    bare = uvicorn("stream:latency_baseline_factory", app_dir=str(ROOT / "bench"))
-    with bare as server, client_runner() as runner, floor_probe(budget) as floors["baseline (bare push)"]:
-        wait_ready(server.port)
-        out["baseline (bare push)"] = runner.run(latency_run(server.port, server.port, count, budget))
-    with ours() as server, client_runner() as runner, floor_probe(budget) as floors["one instance"]:
-        wait_ready(server.port)
-        out["one instance"] = runner.run(latency_run(server.port, server.port, count, budget))
-    with redis_server() as redis_port:
+    """The latency legs in LATENCY_ROUNDS alternating rounds, every server up throughout, so that the machine's
+    drift (its p50 wanders by a millisecond from one half-minute to the next) hits the baseline and asymface
+    alike. Each leg's p50 and p99 are over all its rounds' samples; the ratios are the medians of each round's
+    ratio to the baseline of that round."""
+    count, budget = (90, 4.0) if quick else (200, 10.0)
+    legs: dict[str, tuple[int, int]] = {}
+    with contextlib.ExitStack() as stack:
+        bare = stack.enter_context(uvicorn("stream:latency_baseline_factory", app_dir=str(ROOT / "bench")))
+        one = stack.enter_context(ours())
+        redis_port = stack.enter_context(redis_server())
         env = {"ASYMFACE_REDIS_URL": f"redis://{HOST}:{redis_port}/0", "ASYMFACE_REDIS_PREFIX": "lat"}
-        with ours(env) as a, ours(env) as b, client_runner() as runner:
-            wait_ready(a.port)
-            wait_ready(b.port)
-            with floor_probe(budget) as floors["two instances via Redis"]:
-                out["two instances via Redis"] = runner.run(latency_run(a.port, b.port, count, budget))
+        a, b = stack.enter_context(ours(env)), stack.enter_context(ours(env))
+        for server in (bare, one, a, b):
+            wait_ready(server.port)
+        legs = {
+            "baseline (bare push)": (bare.port, bare.port),
+            "one instance": (one.port, one.port),
+            "two instances via Redis": (a.port, b.port),
+        }
+        runner = stack.enter_context(client_runner())
+        rounds: dict[str, list[list[float]]] = {name: [] for name in legs}
+        floors: dict[str, list[dict[str, float]]] = {name: [] for name in legs}
+        names = list(legs)
+        for k in range(LATENCY_ROUNDS):
+            for name in names[k % len(names) :] + names[: k % len(names)]:
+                with floor_probe(budget) as floor:
+                    rounds[name].append(runner.run(latency_run(*legs[name], count, budget)))
+                floors[name].append(floor)
     goal = 1 / FPS + 0.005
-    report = {}
-    for name, samples in out.items():
-        ms = sorted(s * 1000 for s in samples)
-        p50, p99 = statistics.median(ms), ms[math.ceil(0.99 * len(ms)) - 1]  # nearest rank: the 3rd slowest at n=250
-        report[name] = {"p50_ms": p50, "p99_ms": p99, "n": len(ms), "goal_ms": goal * 1000, "floor": floors[name]}
-        print(
-            f"  latency {name:24} p50 {p50:5.1f} ms  p99 {p99:5.1f} ms  (goal p99 <= {goal * 1000:.1f} ms, n={len(ms)})"
-        )
-        print(f"    {floor_text(floors[name])}")
-    base = report["baseline (bare push)"]
+
+    def percentiles(samples: list[float]) -> tuple[float, float]:
+        ms = sorted(x * 1000 for x in samples)
+        return statistics.median(ms), ms[math.ceil(0.99 * len(ms)) - 1]  # nearest rank: the 2nd slowest at n=200
+
+    report: dict[str, dict[str, Any]] = {}
+    for name in legs:
+        p50, p99 = percentiles([x for one_round in rounds[name] for x in one_round])
+        worst = max(floors[name], key=lambda f: f.get("p99_ms", math.inf))
+        n = sum(map(len, rounds[name]))
+        report[name] = {"p50_ms": p50, "p99_ms": p99, "n": n, "goal_ms": goal * 1000, "floor": worst}
+        print(f"  latency {name:24} p50 {p50:5.1f} ms  p99 {p99:5.1f} ms  (goal p99 <= {goal * 1000:.1f} ms, n={n})")
+        print(f"    {floor_text(worst)} (the worst of its rounds)")
+    base = "baseline (bare push)"
     for name in ("one instance", "two instances via Redis"):
+        by_round = [
+            (mine[0] / theirs[0], mine[1] / theirs[1])
+            for mine, theirs in zip(map(percentiles, rounds[name]), map(percentiles, rounds[base]), strict=True)
+        ]
         r = report[name]
-        r["p50_ratio"], r["p99_ratio"] = r["p50_ms"] / base["p50_ms"], r["p99_ms"] / base["p99_ms"]
-        print(f"  => {name}: p50 {r['p50_ratio']:.2f}x, p99 {r['p99_ratio']:.2f}x the bare push baseline's")
+        r["p50_ratio"] = statistics.median(p50 for p50, _ in by_round)
+        r["p99_ratio"] = statistics.median(p99 for _, p99 in by_round)
+        r["rounds"] = [{"p50_ratio": p50, "p99_ratio": p99} for p50, p99 in by_round]
+        each = ", ".join(f"{p50:.2f}/{p99:.2f}" for p50, p99 in by_round)
+        print(
+            f"  => {name}: p50 {r['p50_ratio']:.2f}x, p99 {r['p99_ratio']:.2f}x the bare push baseline's "
+            f"(medians over {len(by_round)} rounds; each round's p50/p99 ratio: {each})"
+        )
     return report
 
 
