@@ -92,8 +92,9 @@ def read_faces(
     fields = frozenset(("left", "right", *(f.name for f in numbers), *(f.name for f in choices)))
     try:  # dict.get refuses anything but a dict (TypeError): the elements and the sides are dicts past here
         lefts: list[Any] = list(map(dict.get, items, repeat("left")))
-        given = map(dict.get, items, repeat("right"))
-        rights: list[Any] = [left if right is None else right for left, right in zip(lefts, given, strict=True)]
+        rights: list[Any] = list(map(dict.get, items, repeat("right")))
+        if None in rights:  # (a scan in C; a Python step per element only where some right is absent or null)
+            rights = [left if right is None else right for left, right in zip(lefts, rights, strict=True)]
         sides: list[Any] = lefts + rights
         vads: list[Any] = list(map(dict.get, sides, repeat("vad")))
     except TypeError:
@@ -119,7 +120,7 @@ def read_faces(
                 known[keyword] = lexicon.lookup(keyword).vad
             except UnknownKeyword:
                 return None
-        vads = [vad if keyword is None else known[keyword] for keyword, vad in zip(keywords, vads, strict=True)]
+        vads = list(map(known.get, keywords, vads))  # a keyword's VAD, else the side's own (None is no keyword)
     if set(map(len, vads)) != {3}:
         return None
     # Sides of one field each (a vad or a keyword, the common case) have no edits: their columns stay 0.
