@@ -293,12 +293,7 @@ class Crowd:
         self, avatar_id: str, regions: Regions4 | None = None, speaking: bool | None = None
     ) -> tuple[Regions4, bool]:
         """A new write's (regions, speaking): the given ones, else the avatar's (defaults when absent)."""
-        state = self.get(avatar_id)
-        if regions is None:
-            regions = DEFAULT_REGIONS if state is None else state.regions
-        if speaking is None:
-            speaking = False if state is None else state.speaking
-        return regions, speaking
+        return _layered(self.get(avatar_id), regions, speaking)
 
     # --- new states ---------------------------------------------------------------------------------
 
@@ -337,11 +332,14 @@ class Crowd:
         expires = now + ttl
         regions = repeat(None) if targets.regions is None else targets.regions[lo:hi]
         speaking = repeat(None) if targets.speaking is None else targets.speaking[lo:hi]
-        layering, moving = self.layering, AvatarState.moving
-        columns = (ids, origins, targets.poses[lo:hi], targets.spans[lo:hi], targets.eases[lo:hi], regions, speaking)
+        held = map(self._states.__getitem__, map(self._index.get, ids, repeat(0)))  # (row 0 holds None)
+        moving = AvatarState.moving
+        columns = (ids, held, origins, targets.poses[lo:hi], targets.spans[lo:hi], targets.eases[lo:hi])
         out = []
-        for avatar_id, origin, pose, span, ease, given_regions, given_speaking in zip(*columns, strict=False):
-            layered, speaks = layering(avatar_id, given_regions, given_speaking)
+        for (avatar_id, state, origin, pose, span, ease), given_regions, given_speaking in zip(
+            zip(*columns, strict=True), regions, speaking, strict=False
+        ):
+            layered, speaks = _layered(state, given_regions, given_speaking)
             out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks))
         return out
 
@@ -451,25 +449,27 @@ class Crowd:
                 self.speaking[row] = state.speaking
             self.rest_vad[rows], self.rest_fpa[rows] = self._rest_faces([_rest_pose(state) for state in written])
             return
-        self.origin[rows] = _stacked([state.origin for state in written])
-        target = self.target[rows] = _stacked([state.target for state in written])
-        self.start[rows] = [state.start for state in written]
-        self.span[rows] = [state.transition_s for state in written]
-        self.ease[rows] = [state.ease for state in written]
-        self.settle[rows] = [state.settle for state in written]
-        self.flow_end[rows] = [state.flow_end for state in written]
-        expires = self.expires[rows] = [state.expires for state in written]
+        # The states' fields column by column: one C-level pass gathers them all, one transposes them.
+        start, span, ease, expires, flow, regions, speaking, origins, targets = zip(*map(_FIELDS, written), strict=True)
+        self.origin[rows] = _stacked(origins)
+        target = self.target[rows] = _stacked(targets)
+        self.start[rows], self.span[rows], self.ease[rows], self.expires[rows] = start, span, ease, expires
         self._expiry_floor = min(self._expiry_floor, min(expires))
-        self.has_flow[rows] = [state.flow is not None for state in written]
+        has_flow = self.has_flow[rows] = list(map(operator.is_not, flow, repeat(None)))
+        if any(has_flow):
+            self.settle[rows] = [state.settle for state in written]
+            self.flow_end[rows] = [state.flow_end for state in written]
+        else:  # AvatarState.settle and flow_end without a flow, as float64 adds them (the same IEEE sum)
+            self.settle[rows] = self.start[rows] + self.span[rows]
+            self.flow_end[rows] = math.inf
         self.flow_serial[rows] = [serial for _, serial in final.values()]
-        regions = [state.regions for state in written]
         if all(map(operator.is_, regions, repeat(regions[0]))):  # (a bulk write's usual case: DEFAULT_REGIONS)
             self.regions[rows] = regions[0]
         else:
             self.regions[rows] = np.array(regions, dtype=np.float64).reshape(len(rows), -1)
-        self.speaking[rows] = [state.speaking for state in written]
+        self.speaking[rows] = speaking
         # Without flows, the rest poses are the targets (_rest_pose): stacked once.
-        rest = _stacked([_rest_pose(state) for state in written]) if self.has_flow[rows].any() else target
+        rest = _stacked([_rest_pose(state) for state in written]) if any(has_flow) else target
         vad, fpa = faces(rest, self.beta)
         self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
 
@@ -626,7 +626,22 @@ def _column_major(capacity: int) -> np.ndarray:
     return np.zeros((POSE_SIZE, capacity)).T
 
 
-def _stacked(poses: list[np.ndarray]) -> np.ndarray:
+def _layered(held: AvatarState | None, regions: Regions4 | None, speaking: bool | None) -> tuple[Regions4, bool]:
+    """Crowd.layering of the state `held` (None: no avatar yet)."""
+    if regions is None:
+        regions = DEFAULT_REGIONS if held is None else held.regions
+    if speaking is None:
+        speaking = False if held is None else held.speaking
+    return regions, speaking
+
+
+#: The fields Crowd._store gathers of many states at once, in one C-level pass.
+_FIELDS = operator.attrgetter(
+    "start", "transition_s", "ease", "expires", "flow", "regions", "speaking", "origin", "target"
+)
+
+
+def _stacked(poses: Sequence[np.ndarray]) -> np.ndarray:
     """(n, 10) from n (10,) poses: np.array's, a third faster for thousands of small arrays."""
     return np.concatenate(poses).reshape(len(poses), POSE_SIZE)
 
