@@ -151,6 +151,11 @@ def _bulk_put(name: str, label: str, server: str, *, per: str) -> Target:
     )
 
 
+def _new_put(name: str, label: str, server: str) -> Target:
+    """Single PUTs on `server`, each of another of DISTINCT bodies (past the fast path's memo of bodies)."""
+    return Target(name, label, server, "PUT", "/v1/avatars/one", DISTINCT_PUT, distinct=DISTINCT)
+
+
 TARGETS = {
     t.name: t
     for t in (
@@ -196,25 +201,9 @@ TARGETS = {
         Target("put-one", "PUT /v1/avatars/{id}", "asymface", "PUT", "/v1/avatars/one", AVATAR_BODY),
         # The bulk's avatars are all different, so it is divided by single PUTs of different bodies (as the
         # batch is by post-face-new): 20,000 single writes of those bodies would get nothing from the memo.
-        Target(
-            "put-one-new",
-            "PUT /v1/avatars/{id}, each new",
-            "asymface",
-            "PUT",
-            "/v1/avatars/one",
-            DISTINCT_PUT,
-            distinct=DISTINCT,
-        ),
+        _new_put("put-one-new", "PUT /v1/avatars/{id}, each new", "asymface"),
         _bulk_put("put-bulk", f"PUT /v1/avatars x{BULK_AVATARS:,}", "asymface", per="put-one-new"),
-        Target(
-            "put-one-redis-new",
-            "PUT one, Redis hub, each new",
-            "asymface-redis",
-            "PUT",
-            "/v1/avatars/one",
-            DISTINCT_PUT,
-            distinct=DISTINCT,
-        ),
+        _new_put("put-one-redis-new", "PUT one, Redis hub, each new", "asymface-redis"),
         _bulk_put("put-bulk-redis", f"PUT x{BULK_AVATARS:,}, Redis hub", "asymface-redis", per="put-one-redis-new"),
     )
 }

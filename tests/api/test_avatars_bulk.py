@@ -17,7 +17,7 @@ from asymface.api.schemas import AvatarTarget
 from asymface.settings import Settings
 from asymface.stream.pose import parse_target
 
-from ..stream.helpers import resolve
+from ..stream.helpers import assert_same_target, resolve
 from ..support import RedisServer, wait_for
 from .test_stream import next_of
 
@@ -57,13 +57,7 @@ def test_compiled_targets_are_parse_targets_to_the_bit() -> None:
     compiled = compile_targets([f"a{i}" for i in range(len(models))], models, resolve)
     for doc, model, got in zip(TARGETS, models, compiled, strict=True):
         for want in (parse_target(doc, resolve), parse_target(model.model_dump(exclude_none=True), resolve)):
-            assert got.pose.tobytes() == want.pose.tobytes() and not got.pose.flags.writeable
-            assert (got.transition_s, got.ease, got.regions, got.speaking) == (
-                want.transition_s,
-                want.ease,
-                want.regions,
-                want.speaking,
-            )
+            assert_same_target(got, want)
 
 
 def bulk(client: TestClient, targets: dict[str, Any], **kw: Any) -> Any:

@@ -18,6 +18,7 @@ from asymface.core.lexicon import build_lexicon
 from asymface.stream.crowd import AvatarState
 from asymface.stream.pose import Targets
 
+from ..stream.helpers import assert_same_target
 from .test_faces_plain import FACE_FIELDS, side
 
 LEXICON = build_lexicon("")
@@ -47,14 +48,7 @@ def assert_same(raw: bytes) -> Targets | None:
     )
     assert {type(span) for span in plain.spans} == {float}
     for i in range(len(plain)):  # and one by one, as Targets
-        mine, theirs = plain.target(i), ref.target(i)
-        assert mine.pose.tobytes() == theirs.pose.tobytes() and not mine.pose.flags.writeable
-        assert (mine.transition_s, mine.ease, mine.regions, mine.speaking) == (
-            theirs.transition_s,
-            theirs.ease,
-            theirs.regions,
-            theirs.speaking,
-        )
+        assert_same_target(plain.target(i), ref.target(i))
     return plain
 
 

@@ -23,6 +23,7 @@ from asymface.api.avatars import plain_target
 from asymface.core.lexicon import build_lexicon
 from asymface.stream.pose import parse_target
 
+from ..stream.helpers import assert_same_target
 from .test_avatars_plain import target
 from .test_avatars_poll import NOW, READ, WRITE, fixed_clock_app, seeded
 from .test_face_fast import route_of
@@ -134,14 +135,7 @@ def test_a_plain_put_never_enters_the_middleware_nor_fastapi() -> None:
 def test_a_plain_target_is_parse_targets_to_the_bit(doc: dict[str, Any]) -> None:
     mine = plain_target(orjson.dumps(doc), LEXICON)
     assert mine is not None, doc
-    theirs = parse_target(doc, LEXICON.resolve)
-    assert mine.pose.tobytes() == theirs.pose.tobytes() and not mine.pose.flags.writeable
-    assert (mine.transition_s, mine.ease, mine.regions, mine.speaking) == (
-        theirs.transition_s,
-        theirs.ease,
-        theirs.regions,
-        theirs.speaking,
-    )
+    assert_same_target(mine, parse_target(doc, LEXICON.resolve))
 
 
 def test_a_repeated_put_is_written_anew_and_a_refused_one_refused_again() -> None:

@@ -32,6 +32,17 @@ def target(left: str = "happy", right: str | None = None, **rest: Any) -> Target
     return parse_target(doc, resolve)
 
 
+def assert_same_target(mine: Target, theirs: Target) -> None:
+    """`mine` is `theirs` to the bit (a fast reader's Target against parse_target's), its pose read-only."""
+    assert mine.pose.tobytes() == theirs.pose.tobytes() and not mine.pose.flags.writeable
+    assert (mine.transition_s, mine.ease, mine.regions, mine.speaking) == (
+        theirs.transition_s,
+        theirs.ease,
+        theirs.regions,
+        theirs.speaking,
+    )
+
+
 def flow(doc: dict[str, Any]) -> Flow:
     return parse_flow(doc, resolve)
 
