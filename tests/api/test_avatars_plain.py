@@ -133,14 +133,13 @@ def test_a_moving_state_is_the_constructors() -> None:
 
 @pytest.mark.parametrize("n", [0, 1, 3, 50])
 def test_the_bulk_answer_is_the_dict_orjson_writes(n: int) -> None:
-    origin = np.zeros(10)
+    """bulk_answer against orjson.dumps of the answer's dict, built from the states such a write stores."""
+    now, rev, origin = 1797540450.711563, 7, np.zeros(10)
+    ids = [f"a.{i}" if i % 2 else f"B-{i}_x" for i in range(n)]
+    spans = [[0.0, 0.5, 3600.0, 1 / 3][i % 4] for i in range(n)]
     states = [
-        AvatarState.moving(
-            f"a.{i}", 1797540450.711563 + i / 7, [0.0, 0.5, 3600.0][i % 3], 1, origin, origin, 9e9, (1.0,) * 4, False
-        ).with_rev(i + 1)
-        for i in range(n)
+        AvatarState.moving(i, now, span, 1, origin, origin, 9e9, (1.0,) * 4, False, rev)
+        for i, span in zip(ids, spans, strict=True)
     ]
-    if n:
-        states[-1] = dataclasses.replace(states[-1], start=float("inf"))  # "until": null
-    written = {s.id: {"rev": s.rev, "until": round(s.settle, 6) if np.isfinite(s.settle) else None} for s in states}
-    assert bulk_answer(states) == orjson.dumps({"avatars": written, "count": n})
+    written = {s.id: {"rev": s.rev, "until": round(s.settle, 6)} for s in states}
+    assert bulk_answer(ids, rev, now, spans) == orjson.dumps({"avatars": written, "count": n})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from asymface.core.flows import Flow, render
 from asymface.stream import crowd as crowd_module
 from asymface.stream import pose as pose_module
 from asymface.stream.crowd import Crowd, TooManyAvatars, check_avatar_id
-from asymface.stream.pose import Target, faces
+from asymface.stream.pose import Target, Targets, faces
 from asymface.stream.views import View, evaluate
 
 from .helpers import BETA, TTL, crowd, flow, target
@@ -397,3 +398,79 @@ def test_rest_faces_kept_by_pose_are_the_faces_computed(monkeypatch: pytest.Monk
         vad, fpa = faces(pose[None], BETA)
         assert c.rest_vad[row].tobytes() == vad[0].tobytes() and c.rest_fpa[row].tobytes() == fpa[0].tobytes()
         assert len(c._kept_faces) <= 5
+
+
+def test_write_targets_makes_the_crowd_that_upserting_transitions_makes() -> None:
+    """Crowd.write_targets (a bulk write's columns written at once) against upsert of transitions stamped with the
+    same rev, over a crowd with avatars at rest, moving, layered and playing flows, new ids, and one held state
+    newer than the write (kept by both)."""
+    ids = [f"a{i}" for i in range(40)]
+    crowds = []
+    for _ in range(2):
+        c, w = crowd()
+        for i in range(30):
+            if i % 5 == 0:
+                w.play(
+                    ids[i],
+                    flow(
+                        {"left": [{"t": 0, "emotion": {"keyword": "sad"}}, {"t": 2, "emotion": {"vad": [0.1, 0, 0]}}]}
+                    ),
+                    now=1.0,
+                )
+            else:
+                layered = {"regions": {"mouth": i / 40}, "speaking": True} if i % 4 == 1 else {}
+                w.set(ids[i], target("happy", "angry", bias=i / 40, transition_s=i / 10, **layered), now=1.0)
+        w.rev = 49
+        w.set("a22", target("calm"), now=1.5)  # rev 50: newer than the bulk write's 40
+        crowds.append(c)
+    written, upserted = crowds
+    chosen = ids[15:40]  # held (some with flows, one newer) and new
+
+    def layering(i: int) -> dict[str, Any]:
+        return {**({"regions": {"eyes": 0.5}} if i % 6 == 0 else {}), **({"speaking": False} if i % 7 == 0 else {})}
+
+    kinds = [
+        target("sad", bias=i / 30, transition_s=[0.0, 0.7, 3.0][i % 3], ease=["linear", "step"][i % 2], **layering(i))
+        for i in range(len(chosen))
+    ]
+    targets = Targets.of(chosen, kinds)
+    before = written.version
+    written.write_targets(targets, 2.0, TTL, 40, 0, 10)
+    written.write_targets(targets, 2.0, TTL, 40, 10)
+    states = [state.with_rev(40) for state in upserted.transitions(targets, 2.0, TTL)]
+    upserted.upsert(states[:10])  # in the same slices, as the hub applies them
+    upserted.upsert(states[10:])
+    assert written.version == upserted.version == before + 2 and sorted(written) == sorted(upserted)
+    n = len(written._states)
+    for name in (
+        "origin",
+        "target",
+        "start",
+        "span",
+        "ease",
+        "settle",
+        "flow_end",
+        "expires",
+        "has_flow",
+        "flow_serial",
+        "regions",
+        "speaking",
+        "rest_vad",
+        "rest_fpa",
+    ):
+        assert getattr(written, name)[:n].tobytes() == getattr(upserted, name)[:n].tobytes(), name
+    assert (written.flow_count, written.flows_generation, written.generation) == (
+        upserted.flow_count,
+        upserted.flows_generation,
+        upserted.generation,
+    )
+    assert written._expiry_floor == upserted._expiry_floor
+    for avatar_id in chosen:  # (the others hold each crowd's own Flow objects)
+        mine, theirs = written.get(avatar_id), upserted.get(avatar_id)
+        assert mine is not None and theirs is not None and mine.flow is None
+        assert {k: v.tobytes() if isinstance(v, np.ndarray) else v for k, v in mine.__dict__.items()} == {
+            k: v.tobytes() if isinstance(v, np.ndarray) else v for k, v in theirs.__dict__.items()
+        }, avatar_id
+    assert written.get("a22").rev == 50  # type: ignore[union-attr]
+    for t in (2.0, 2.3, 5.0):
+        assert evaluate([View(written, ids)], t)[1].tobytes() == evaluate([View(upserted, ids)], t)[1].tobytes()

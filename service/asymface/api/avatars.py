@@ -7,7 +7,6 @@ stream.outputs.OutputPlan, the stream's too, so polling and streaming agree at t
 
 from __future__ import annotations
 
-import asyncio
 import bisect
 import dataclasses
 import math
@@ -15,7 +14,6 @@ import re
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from itertools import chain, repeat
-from operator import attrgetter
 from typing import Annotated, Any
 
 import numpy as np
@@ -34,7 +32,7 @@ from ..core.errors import InvalidParameter, UnknownKeyword, shown
 from ..core.flows import DEFAULT_EASE, EASES, Flow, parse_flow
 from ..core.lexicon import Lexicon
 from ..core.retarget import REGIONS, Profile
-from ..hub.base import APPLY_SLICE, Hub
+from ..hub.base import Hub
 from ..settings import Settings
 from ..stream.crowd import AvatarState, UnknownAvatar
 from ..stream.outputs import Output, OutputPlan, layer, parse_regions
@@ -334,24 +332,17 @@ def plain_targets(ids: list[str], docs: list[Any], lexicon: Lexicon) -> Targets 
     return Targets(ids, pose, plain.numbers[:, 3].tolist(), list(map(_EASE_CODES.__getitem__, plain.choices[1])))
 
 
-def bulk_answer(stored: Sequence[AvatarState]) -> bytes:
-    """PUT /v1/avatars' answer, `{"avatars": {id: {"rev", "until"}}, "count": n}`, as orjson writes that dict,
-    without a dict per avatar: an id matches AVATAR_ID_PATTERN (no character to escape), and each distinct
-    (rev, until) is written once (a bulk write has one rev, and one until per transition_s it uses)."""
-    if not stored:
+def bulk_answer(ids: Sequence[str], rev: int, now: float, spans: Sequence[float]) -> bytes:
+    """PUT /v1/avatars' answer, `{"avatars": {id: {"rev", "until"}}, "count": n}`, as orjson writes that dict, for a
+    write at `now` under `rev` of transitions of `spans` seconds (until = now + span), without a dict per avatar:
+    an id matches AVATAR_ID_PATTERN (no character to escape), and each distinct until is written once."""
+    if not ids:
         return b'{"avatars":{},"count":0}'
-    keys = list(zip(map(_REV, stored), map(_SETTLE, stored), strict=True))
-    tails = {
-        (rev, settle): b'":{"rev":%d,"until":%b},'
-        % (rev, orjson.dumps(round_time(settle) if math.isfinite(settle) else None))
-        for rev, settle in set(keys)
-    }
-    ids = [s.id.encode() for s in stored]
-    joined = b"".join(chain.from_iterable(zip(repeat(b'"'), ids, map(tails.__getitem__, keys))))
-    return b'{"avatars":{' + joined[:-1] + b'},"count":%d}' % len(stored)
-
-
-_REV, _SETTLE = attrgetter("rev"), attrgetter("settle")
+    tails = {span: b'":{"rev":%d,"until":%b},' % (rev, orjson.dumps(round_time(now + span))) for span in set(spans)}
+    joined = b"".join(
+        chain.from_iterable(zip(repeat(b'"'), "\n".join(ids).encode().split(b"\n"), map(tails.__getitem__, spans)))
+    )
+    return b'{"avatars":{' + joined[:-1] + b'},"count":%d}' % len(ids)
 
 
 def _inline_body(model: type[BaseModel]) -> dict[str, Any]:
@@ -565,17 +556,12 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         # Decoding, validation and compilation run in a thread, validation in slices of _SLICE so that the loop
         # gets the GIL between them; the JSON decode is one C call that holds the GIL (pydantic's, as fast as
         # orjson's). What touches the crowd stays on the loop, in slices of APPLY_SLICE with the loop free
-        # between them: the states and the upsert. The loop's longest stalls are then that decode and the full
-        # collections of the cyclic GC over the request's objects.
+        # between them: the states and their write (hub.put_targets). The loop's longest stalls are then that
+        # decode and the full collections of the cyclic GC over the request's objects.
         targets = await bulk.run(read_bulk, raw)
         now = round_time(hub.now())
-        states: list[AvatarState] = []
-        for i in range(0, len(targets), APPLY_SLICE):
-            if i:
-                await asyncio.sleep(0)
-            states += hub.crowd.transitions(targets, now, hub.ttl_s, i, i + APPLY_SLICE)
-        stored = await hub.put_many(states)
-        return Response(bulk_answer(stored), media_type="application/json")
+        rev = await hub.put_targets(targets, now)
+        return Response(bulk_answer(targets.ids, rev, now, targets.spans), media_type="application/json")
 
     @api.get(
         "/v1/avatars",

@@ -16,6 +16,7 @@ from typing import Literal, Self
 
 from ..core.errors import AsymfaceError
 from ..stream.crowd import AvatarState, Crowd, TooManyAvatars
+from ..stream.pose import Targets
 
 __all__ = ["APPLY_SLICE", "Hub", "HubState", "HubStatus", "HubUnavailable"]
 
@@ -82,6 +83,17 @@ class Hub(ABC):
     async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
         """`put` of every state at once under one revision; all or nothing, HubUnavailable or TooManyAvatars."""
 
+    async def put_targets(self, targets: Targets, now: float) -> int:
+        """A bulk write: crowd.transitions of every target at `now`, as put_many writes states (all or nothing,
+        under one revision); returns that revision (0 for no targets). The loop is free between slices."""
+        states: list[AvatarState] = []
+        for i in range(0, len(targets), APPLY_SLICE):
+            if i:
+                await asyncio.sleep(0)
+            states += self.crowd.transitions(targets, now, self.ttl_s, i, i + APPLY_SLICE)
+        stored = await self.put_many(states)
+        return stored[0].rev if stored else 0
+
     @abstractmethod
     async def delete(self, avatar_id: str) -> bool:
         """Remove the avatar; False if it did not exist. HubUnavailable (removed or not) when the store fails."""
@@ -111,11 +123,11 @@ class Hub(ABC):
                 await asyncio.sleep(0)
             self.crowd.upsert(states[i : i + APPLY_SLICE])
 
-    def _check_room_many(self, states: Sequence[AvatarState]) -> None:
+    def _check_room_many(self, ids: Sequence[str]) -> None:
         """crowd.check_room for a whole write: TooManyAvatars if its new ids would exceed max_avatars."""
         limit = self.crowd.max_avatars
         if limit is not None:
-            fresh = self.crowd.count_new([state.id for state in states])
+            fresh = self.crowd.count_new(ids)
             if fresh and len(self.crowd) + fresh > limit:
                 raise TooManyAvatars(limit)
 

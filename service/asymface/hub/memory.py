@@ -10,7 +10,8 @@ import contextlib
 from collections.abc import Sequence
 
 from ..stream.crowd import AvatarState, Crowd
-from .base import Hub, HubStatus
+from ..stream.pose import Targets
+from .base import APPLY_SLICE, Hub, HubStatus
 
 __all__ = ["MemoryHub"]
 
@@ -52,9 +53,24 @@ class MemoryHub(Hub):
         if not states:
             return []
         self.crowd.prune(states[0].start)
-        self._check_room_many(states)
+        self._check_room_many([state.id for state in states])
         self._rev += 1
         return await self._apply_many(states, self._rev)
+
+    async def put_targets(self, targets: Targets, now: float) -> int:
+        """Hub.put_targets without states to hand over: each slice's states are made and written column by column
+        (crowd.write_targets), the same crowd as put_many of crowd.transitions gives."""
+        if not len(targets):
+            return 0
+        self.crowd.prune(now)
+        self._check_room_many(targets.ids)
+        self._rev += 1
+        rev = self._rev  # (other writes may take the next ones while the loop is free between slices)
+        for i in range(0, len(targets), APPLY_SLICE):
+            if i:
+                await asyncio.sleep(0)
+            self.crowd.write_targets(targets, now, self.ttl_s, rev, i, i + APPLY_SLICE)
+        return rev
 
     async def delete(self, avatar_id: str) -> bool:
         return self.crowd.remove(avatar_id)

@@ -368,7 +368,9 @@ class RedisHub(Hub):
                 await asyncio.sleep(0)
             records += [encode_state(state, with_rev=False) for state in states[i : i + APPLY_SLICE]]
         client = self._ready_client()
-        self._check_room_many(states)  # after the last yield: nothing comes in between it and the script
+        self._check_room_many(
+            [state.id for state in states]
+        )  # after the last yield: nothing comes in between it and the script
         ttl_ms = max(1, round(self.ttl_s * 1000))
         ids = "\n".join([state.id for state in states])
         args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, ids, b"\n".join(records))

@@ -125,13 +125,14 @@ class AvatarState:
         expires: float,
         regions: Regions4,
         speaking: bool,
+        rev: int = 0,
     ) -> AvatarState:
-        """A transition's state, not yet written (rev 0, no flow): AvatarState(...) without the frozen dataclass's
+        """A transition's state (rev 0: not yet written; no flow): AvatarState(...) without the frozen dataclass's
         per-field object.__setattr__ (a bulk write makes thousands). A test holds it equal to the constructor's."""
         state = object.__new__(cls)
         state.__dict__.update(
             id=avatar_id,
-            rev=0,
+            rev=rev,
             start=start,
             transition_s=transition_s,
             ease=ease,
@@ -342,6 +343,77 @@ class Crowd:
             layered, speaks = _layered(state, given_regions, given_speaking)
             out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks))
         return out
+
+    def write_targets(
+        self, targets: Targets, now: float, ttl: float, rev: int, lo: int = 0, hi: int | None = None
+    ) -> None:
+        """upsert of transitions(targets, now, ttl, lo, hi) stamped with `rev` (a bulk write), to the same crowd: a
+        held state of that rev or newer is kept, as upsert keeps it. The states are made and filed in one pass,
+        and the columns written from `targets` and the origins' block, not gathered back from thousands of states
+        as _store gathers them (tests/stream/test_crowd.py compares the two crowds field by field)."""
+        ids = targets.ids[lo:hi]
+        if not ids:
+            return
+        origins = np.ascontiguousarray(View(self, ids).poses(now))
+        origins.setflags(write=False)
+        expires = now + ttl
+        poses = targets.poses[lo:hi]
+        regions = repeat(None) if targets.regions is None else targets.regions[lo:hi]
+        speaking = repeat(None) if targets.speaking is None else targets.speaking[lo:hi]
+        index_get, states, append, moving = self._index.get, self._states, self._append, AvatarState.moving
+        rows: list[int] = []
+        kept: list[int] = []  # positions in the slice of the states written
+        layers: list[Regions4] = []
+        speaks: list[bool] = []
+        flows_dropped = 0
+        columns = (ids, origins, poses, targets.spans[lo:hi], targets.eases[lo:hi])
+        for k, ((avatar_id, origin, pose, span, ease), given_regions, given_speaking) in enumerate(
+            zip(zip(*columns, strict=True), regions, speaking, strict=False)
+        ):
+            row = index_get(avatar_id)
+            held = None if row is None else states[row]
+            if held is not None and held.rev >= rev:
+                continue
+            layered, speaking_now = _layered(held, given_regions, given_speaking)
+            if row is None:
+                row = append(avatar_id)
+            elif held is not None and held.flow is not None:
+                flows_dropped += 1
+            states[row] = moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaking_now, rev)
+            rows.append(row)
+            kept.append(k)
+            layers.append(layered)
+            speaks.append(speaking_now)
+        if not rows:
+            return
+        at = np.array(rows, dtype=np.intp)
+        every = len(kept) == len(ids)
+        chosen = slice(None) if every else np.array(kept, dtype=np.intp)
+        target = poses if every else poses[chosen]
+        self.origin[at] = origins if every else origins[chosen]
+        self.target[at] = target
+        self.start[at] = now
+        span_of = np.array(targets.spans[lo:hi], dtype=np.float64)[chosen]
+        self.span[at] = span_of
+        self.ease[at] = np.array(targets.eases[lo:hi])[chosen]
+        self.settle[at] = now + span_of  # AvatarState.settle without a flow: start + transition_s, the same IEEE sum
+        self.flow_end[at] = math.inf
+        self.expires[at] = expires
+        self._expiry_floor = min(self._expiry_floor, expires)
+        self.has_flow[at] = False
+        self.flow_serial[at] = 0
+        if all(map(operator.is_, layers, repeat(layers[0]))):
+            self.regions[at] = layers[0]
+        else:
+            self.regions[at] = np.array(layers, dtype=np.float64).reshape(len(rows), -1)
+        self.speaking[at] = speaks
+        self.rest_vad[at], self.rest_fpa[at] = faces(np.ascontiguousarray(target), self.beta)
+        if flows_dropped:
+            self.flow_count -= flows_dropped
+            self.flows_generation += 1
+        self.version += 1
+        if self._watchers:
+            self._notify({ids[k] for k in kept})
 
     def playback(
         self,
