@@ -325,10 +325,14 @@ class Crowd:
         """transition() of avatars lo:hi of `targets` (a bulk write) at `now`, with every origin from ONE View.poses
         call: the same states (tests/api/test_avatars_bulk.py reads them back as single writes), where pose_at would
         cost a View and a blend per moving avatar, thousands of times."""
+        return self._transitions(targets, now, ttl, lo, hi, 0)[0]
+
+    def _transitions(
+        self, targets: Targets, now: float, ttl: float, lo: int, hi: int | None, rev: int
+    ) -> tuple[list[AvatarState], np.ndarray]:
+        """transitions() made at revision `rev`, and the (k, 10) block their origins are the rows of."""
         ids = targets.ids[lo:hi]
-        if not ids:
-            return []
-        origins = np.ascontiguousarray(View(self, ids).poses(now))
+        origins = np.ascontiguousarray(View(self, ids).poses(now)) if ids else np.zeros((0, POSE_SIZE))
         origins.setflags(write=False)
         expires = now + ttl
         regions = repeat(None) if targets.regions is None else targets.regions[lo:hi]
@@ -341,56 +345,40 @@ class Crowd:
             zip(*columns, strict=True), regions, speaking, strict=False
         ):
             layered, speaks = _layered(state, given_regions, given_speaking)
-            out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks))
-        return out
+            out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks, rev))
+        return out, origins
 
     def write_targets(
         self, targets: Targets, now: float, ttl: float, rev: int, lo: int = 0, hi: int | None = None
     ) -> None:
         """upsert of transitions(targets, now, ttl, lo, hi) stamped with `rev` (a bulk write), to the same crowd: a
-        held state of that rev or newer is kept, as upsert keeps it. The states are made and filed in one pass,
-        and the columns written from `targets` and the origins' block, not gathered back from thousands of states
-        as _store gathers them (tests/stream/test_crowd.py compares the two crowds field by field)."""
-        ids = targets.ids[lo:hi]
-        if not ids:
-            return
-        origins = np.ascontiguousarray(View(self, ids).poses(now))
-        origins.setflags(write=False)
-        expires = now + ttl
-        poses = targets.poses[lo:hi]
-        regions = repeat(None) if targets.regions is None else targets.regions[lo:hi]
-        speaking = repeat(None) if targets.speaking is None else targets.speaking[lo:hi]
-        index_get, states, append, moving = self._index.get, self._states, self._append, AvatarState.moving
+        held state of that rev or newer is kept, as upsert keeps it. The columns are written from `targets` and
+        the origins' block, not gathered back from thousands of states as _store gathers them
+        (tests/stream/test_crowd.py compares the two crowds field by field)."""
+        made, origins = self._transitions(targets, now, ttl, lo, hi, rev)
+        index_get, states, append = self._index.get, self._states, self._append
         rows: list[int] = []
         kept: list[int] = []  # positions in the slice of the states written
-        layers: list[Regions4] = []
-        speaks: list[bool] = []
         flows_dropped = 0
-        columns = (ids, origins, poses, targets.spans[lo:hi], targets.eases[lo:hi])
-        for k, ((avatar_id, origin, pose, span, ease), given_regions, given_speaking) in enumerate(
-            zip(zip(*columns, strict=True), regions, speaking, strict=False)
-        ):
-            row = index_get(avatar_id)
+        for k, state in enumerate(made):
+            row = index_get(state.id)
             held = None if row is None else states[row]
             if held is not None and held.rev >= rev:
                 continue
-            layered, speaking_now = _layered(held, given_regions, given_speaking)
             if row is None:
-                row = append(avatar_id)
+                row = append(state.id)
             elif held is not None and held.flow is not None:
                 flows_dropped += 1
-            states[row] = moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaking_now, rev)
+            states[row] = state
             rows.append(row)
             kept.append(k)
-            layers.append(layered)
-            speaks.append(speaking_now)
         if not rows:
             return
         at = np.array(rows, dtype=np.intp)
-        every = len(kept) == len(ids)
+        every = len(kept) == len(made)
         chosen = slice(None) if every else np.array(kept, dtype=np.intp)
-        target = poses if every else poses[chosen]
-        self.origin[at] = origins if every else origins[chosen]
+        target = targets.poses[lo:hi][chosen]
+        self.origin[at] = origins[chosen]
         self.target[at] = target
         self.start[at] = now
         span_of = np.array(targets.spans[lo:hi], dtype=np.float64)[chosen]
@@ -398,22 +386,24 @@ class Crowd:
         self.ease[at] = np.array(targets.eases[lo:hi])[chosen]
         self.settle[at] = now + span_of  # AvatarState.settle without a flow: start + transition_s, the same IEEE sum
         self.flow_end[at] = math.inf
+        expires = made[0].expires
         self.expires[at] = expires
         self._expiry_floor = min(self._expiry_floor, expires)
         self.has_flow[at] = False
         self.flow_serial[at] = 0
+        layers = [made[k].regions for k in kept]
         if all(map(operator.is_, layers, repeat(layers[0]))):
             self.regions[at] = layers[0]
         else:
             self.regions[at] = np.array(layers, dtype=np.float64).reshape(len(rows), -1)
-        self.speaking[at] = speaks
+        self.speaking[at] = [made[k].speaking for k in kept]
         self.rest_vad[at], self.rest_fpa[at] = faces(np.ascontiguousarray(target), self.beta)
         if flows_dropped:
             self.flow_count -= flows_dropped
             self.flows_generation += 1
         self.version += 1
         if self._watchers:
-            self._notify({ids[k] for k in kept})
+            self._notify({made[k].id for k in kept})
 
     def playback(
         self,
