@@ -286,9 +286,7 @@ def test_a_bulk_upsert_stores_what_upserts_one_by_one_store() -> None:
     one, bulk = Crowd(BETA), Crowd(BETA)
     applied = [s for state in states for s in one.upsert([state])]
     assert bulk.upsert(states) == applied and len(applied) == 40
-    for name in ("origin", "target", "start", "span", "ease", "settle", "flow_end", "expires", "has_flow"):
-        assert np.array_equal(getattr(one, name), getattr(bulk, name)), name
-    for name in ("flow_serial", "regions", "speaking", "rest_vad", "rest_fpa"):
+    for name in crowd_module.ROW_ARRAYS:
         assert np.array_equal(getattr(one, name), getattr(bulk, name)), name
     ids = [f"a{i}" for i in range(30)]
     for t in (1.0, 1.3, 2.0, 9.0):
@@ -442,22 +440,7 @@ def test_write_targets_makes_the_crowd_that_upserting_transitions_makes() -> Non
     upserted.upsert(states[10:])
     assert written.version == upserted.version == before + 2 and sorted(written) == sorted(upserted)
     n = len(written._states)
-    for name in (
-        "origin",
-        "target",
-        "start",
-        "span",
-        "ease",
-        "settle",
-        "flow_end",
-        "expires",
-        "has_flow",
-        "flow_serial",
-        "regions",
-        "speaking",
-        "rest_vad",
-        "rest_fpa",
-    ):
+    for name in crowd_module.ROW_ARRAYS:
         assert getattr(written, name)[:n].tobytes() == getattr(upserted, name)[:n].tobytes(), name
     assert (written.flow_count, written.flows_generation, written.generation) == (
         upserted.flow_count,

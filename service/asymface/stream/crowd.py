@@ -612,30 +612,12 @@ class Crowd:
         return row
 
     def _grow(self, capacity: int) -> None:
-        for name in (
-            "origin",
-            "target",
-            "start",
-            "span",
-            "ease",
-            "settle",
-            "flow_end",
-            "expires",
-            "has_flow",
-            "flow_serial",
-            "speaking",
-        ):
+        for name in ROW_ARRAYS:
             old = getattr(self, name)
-            new = (
-                _column_major(capacity)
-                if name in ("origin", "target")
-                else np.zeros((capacity, *old.shape[1:]), dtype=old.dtype)
-            )
-            new[: old.shape[0]] = old
-            setattr(self, name, new)
-        for name in ("rest_vad", "rest_fpa", "regions"):
-            old = getattr(self, name)
-            new = np.ones((capacity, *old.shape[1:])) if name == "regions" else np.zeros((capacity, *old.shape[1:]))
+            if name in ("origin", "target"):
+                new = _column_major(capacity)
+            else:  # (the rows past the last are never read: regions ones, as _allocate has them)
+                new = (np.ones if name == "regions" else np.zeros)((capacity, *old.shape[1:]), dtype=old.dtype)
             new[: old.shape[0]] = old
             setattr(self, name, new)
 
@@ -653,22 +635,8 @@ class Crowd:
             assert moved is not None
             self._states[row] = moved
             self._index[moved.id] = row
-            for a in (
-                self.origin,
-                self.target,
-                self.start,
-                self.span,
-                self.ease,
-                self.settle,
-                self.flow_end,
-                self.expires,
-                self.has_flow,
-                self.flow_serial,
-                self.regions,
-                self.speaking,
-                self.rest_vad,
-                self.rest_fpa,
-            ):
+            for name in ROW_ARRAYS:
+                a = getattr(self, name)
                 a[row] = a[last]
         self._states.pop()
         self.generation += 1
@@ -676,6 +644,24 @@ class Crowd:
         if self._watchers:
             self._notify({state.id})
 
+
+#: The Crowd's arrays of one row per avatar (row 0 the neutral sentinel).
+ROW_ARRAYS = (
+    "origin",
+    "target",
+    "start",
+    "span",
+    "ease",
+    "settle",
+    "flow_end",
+    "expires",
+    "has_flow",
+    "flow_serial",
+    "regions",
+    "speaking",
+    "rest_vad",
+    "rest_fpa",
+)
 
 #: Crowd._store writes up to this many rows one by one (see there).
 _ROW_BY_ROW = 8
