@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Literal, Self
@@ -18,13 +18,23 @@ from ..core.errors import AsymfaceError
 from ..stream.crowd import AvatarState, Crowd, TooManyAvatars
 from ..stream.pose import Targets
 
-__all__ = ["APPLY_SLICE", "Hub", "HubState", "HubStatus", "HubUnavailable"]
+__all__ = ["APPLY_SLICE", "Hub", "HubState", "HubStatus", "HubUnavailable", "slices"]
 
 #: States per crowd.upsert when a bulk write is applied: a write of tens of thousands of avatars in one piece
 #: would hold the event loop for all of them, so it goes in slices with the loop free between them (`make bench`
 #: measures a bulk write). Watchers hear of each slice: a stream session wakes once per slice holding some of its
 #: avatars (once, for up to APPLY_SLICE avatars written together).
 APPLY_SLICE = 1000
+
+
+async def slices(n: int) -> AsyncIterator[tuple[int, int]]:
+    """(lo, hi) of n items in slices of APPLY_SLICE, the event loop free between them (a sleep(0) before each
+    slice but the first): the one way a bulk write's steps on the loop take turns with everything else."""
+    for lo in range(0, n, APPLY_SLICE):
+        if lo:
+            await asyncio.sleep(0)
+        yield lo, lo + APPLY_SLICE
+
 
 HubState = Literal["ready", "starting", "degraded"]
 
@@ -87,10 +97,8 @@ class Hub(ABC):
         """A bulk write: crowd.transitions of every target at `now`, as put_many writes states (all or nothing,
         under one revision); returns that revision (0 for no targets). The loop is free between slices."""
         states: list[AvatarState] = []
-        for i in range(0, len(targets), APPLY_SLICE):
-            if i:
-                await asyncio.sleep(0)
-            states += self.crowd.transitions(targets, now, self.ttl_s, i, i + APPLY_SLICE)
+        async for lo, hi in slices(len(targets)):
+            states += self.crowd.transitions(targets, now, self.ttl_s, lo, hi)
         stored = await self.put_many(states)
         return stored[0].rev if stored else 0
 
@@ -108,20 +116,16 @@ class Hub(ABC):
 
     async def _apply_many(self, states: Sequence[AvatarState], rev: int) -> list[AvatarState]:
         stored: list[AvatarState] = []
-        for i in range(0, len(states), APPLY_SLICE):
-            if i:
-                await asyncio.sleep(0)
-            part = [state.with_rev(rev) for state in states[i : i + APPLY_SLICE]]
+        async for lo, hi in slices(len(states)):
+            part = [state.with_rev(rev) for state in states[lo:hi]]
             self.crowd.upsert(part)
             stored += part
         return stored
 
     async def _upsert(self, states: Sequence[AvatarState]) -> None:
         """crowd.upsert in slices of APPLY_SLICE, the loop free in between (see APPLY_SLICE)."""
-        for i in range(0, len(states), APPLY_SLICE):
-            if i:
-                await asyncio.sleep(0)
-            self.crowd.upsert(states[i : i + APPLY_SLICE])
+        async for lo, hi in slices(len(states)):
+            self.crowd.upsert(states[lo:hi])
 
     def _check_room_many(self, ids: Sequence[str]) -> None:
         """crowd.check_room for a whole write: TooManyAvatars if its new ids would exceed max_avatars."""

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 from ..stream.crowd import AvatarState, Crowd
 from ..stream.pose import Targets
-from .base import APPLY_SLICE, Hub, HubStatus
+from .base import Hub, HubStatus, slices
 
 __all__ = ["MemoryHub"]
 
@@ -66,10 +66,8 @@ class MemoryHub(Hub):
         self._check_room_many(targets.ids)
         self._rev += 1
         rev = self._rev  # (other writes may take the next ones while the loop is free between slices)
-        for i in range(0, len(targets), APPLY_SLICE):
-            if i:
-                await asyncio.sleep(0)
-            self.crowd.write_targets(targets, now, self.ttl_s, rev, i, i + APPLY_SLICE)
+        async for lo, hi in slices(len(targets)):
+            self.crowd.write_targets(targets, now, self.ttl_s, rev, lo, hi)
         return rev
 
     async def delete(self, avatar_id: str) -> bool:

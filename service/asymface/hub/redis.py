@@ -47,7 +47,7 @@ import orjson
 from ..core.errors import AsymfaceError
 from ..stream.crowd import AvatarState, Crowd
 from ..stream.records import Tombstone, decode_record, encode_state
-from .base import APPLY_SLICE, Hub, HubState, HubStatus, HubUnavailable
+from .base import APPLY_SLICE, Hub, HubState, HubStatus, HubUnavailable, slices
 
 try:
     import redis.asyncio as aioredis
@@ -363,17 +363,13 @@ class RedisHub(Hub):
         if not states:
             return []
         records: list[bytes] = []
-        for i in range(0, len(states), APPLY_SLICE):  # a slice at a time, the loop free in between (as above)
-            if i:
-                await asyncio.sleep(0)
-            records += [encode_state(state, with_rev=False) for state in states[i : i + APPLY_SLICE]]
+        async for lo, hi in slices(len(states)):  # a slice at a time, the loop free in between (as above)
+            records += [encode_state(state, with_rev=False) for state in states[lo:hi]]
         client = self._ready_client()
-        self._check_room_many(
-            [state.id for state in states]
-        )  # after the last yield: nothing comes in between it and the script
+        ids = [state.id for state in states]
+        self._check_room_many(ids)  # after the last yield: nothing comes in between it and the script
         ttl_ms = max(1, round(self.ttl_s * 1000))
-        ids = "\n".join([state.id for state in states])
-        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, ids, b"\n".join(records))
+        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, "\n".join(ids), b"\n".join(records))
         rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
         stored = await self._apply_many(states, rev)
         self._wrote(rev)
