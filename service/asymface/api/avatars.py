@@ -397,8 +397,9 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         # model and parse_target's checks cost more than the write itself. The same bytes as put_avatar
         # (tests/api/test_avatars_put_fast.py); None, with nothing written, for anything not plainly valid.
         avatar_id: str = scope["path_params"]["avatar_id"]
-        if avatar_id == SELF or not _AVATAR_ID.fullmatch(avatar_id):
+        if not _AVATAR_ID.fullmatch(avatar_id):
             return None
+        writable(avatar_id)  # (raises for the reserved id: the stack words it, nothing written)
         if keys.enabled:
             keys.check(key_from_headers(Headers(scope=scope)), "write")  # (raises before anything is written)
         target = plain_read(scope, raw)
@@ -494,7 +495,7 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
     ) -> Response:
         """A live avatar's face now."""
         # Served by FastAPI only for what answer_get_avatar passes on (invalid or unusually written parameters).
-        return Response(avatar_bytes(avatar_id, request.headers, at, outputs), media_type="application/json")
+        return json_bytes(avatar_bytes(avatar_id, request.headers, at, outputs))
 
     def answer_get_avatar(scope: Scope, body: bytes) -> bytes | None:
         # The game engine's poll (face.answer_get_face's reasons): the same bytes and errors as get_avatar,
@@ -561,7 +562,7 @@ def router(hub: Hub, lexicon: Lexicon, settings: Settings, keys: Keys, profiles:
         targets = await bulk.run(read_bulk, raw)
         now = round_time(hub.now())
         rev = await hub.put_targets(targets, now)
-        return Response(bulk_answer(targets.ids, rev, now, targets.spans), media_type="application/json")
+        return json_bytes(bulk_answer(targets.ids, rev, now, targets.spans))
 
     @api.get(
         "/v1/avatars",

@@ -518,7 +518,8 @@ class Crowd:
         self.start[rows], self.span[rows], self.ease[rows], self.expires[rows] = start, span, ease, expires
         self._expiry_floor = min(self._expiry_floor, min(expires))
         has_flow = self.has_flow[rows] = list(map(operator.is_not, flow, repeat(None)))
-        if any(has_flow):
+        flows = any(has_flow)
+        if flows:
             self.settle[rows] = [state.settle for state in written]
             self.flow_end[rows] = [state.flow_end for state in written]
         else:  # AvatarState.settle and flow_end without a flow, as float64 adds them (the same IEEE sum)
@@ -531,7 +532,7 @@ class Crowd:
             self.regions[rows] = np.array(regions, dtype=np.float64).reshape(len(rows), -1)
         self.speaking[rows] = speaking
         # Without flows, the rest poses are the targets (_rest_pose): stacked once.
-        rest = _stacked([_rest_pose(state) for state in written]) if any(has_flow) else target
+        rest = _stacked([_rest_pose(state) for state in written]) if flows else target
         vad, fpa = faces(rest, self.beta)
         self.rest_vad[rows], self.rest_fpa[rows] = vad, fpa
 
