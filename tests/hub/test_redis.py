@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import re
 import time
 from collections.abc import Awaitable, Callable, Iterator
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -15,7 +17,8 @@ import redis.asyncio
 from asymface.hub import HubUnavailable, open_hub
 from asymface.hub.base import APPLY_SLICE
 from asymface.hub.redis import WRITTEN_KEPT, RedisHub
-from asymface.stream.crowd import TooManyAvatars
+from asymface.stream.crowd import ROW_ARRAYS, TooManyAvatars
+from asymface.stream.pose import Targets
 from asymface.stream.records import decode_record, encode_state
 from asymface.stream.views import View, evaluate
 
@@ -276,3 +279,80 @@ def test_a_replica_knows_the_messages_of_its_own_applied_writes_once() -> None:
         hub._wrote(rev)
     assert len(hub._written) == WRITTEN_KEPT
     assert hub._own(b'{"rev":999,"id":"a"}') and not hub._own(b'{"rev":0,"id":"a"}')
+
+
+def _without_revs(data: bytes) -> bytes:
+    return re.sub(rb'\{"rev":\d+,', b"{", data)
+
+
+def test_put_targets_stores_publishes_and_applies_what_put_many_of_the_transitions_does(
+    redis_server: RedisServer,
+) -> None:
+    """RedisHub.put_targets (each slice's moves encoded and filed column by column) against put_many of
+    crowd.transitions, on two prefixes with the same history at the same time: the same records in Redis and in
+    the one message but for the revision, the same crowd, the same replica. Three slices of APPLY_SLICE; held
+    avatars moving, playing a flow (dropped) and layered, and new ids, some of them layered anew."""
+    store = redis.Redis.from_url(redis_server.url, socket_timeout=5)
+    ids = ["h0", "h1", "h2", *(f"n{i}" for i in range(2500))]
+
+    def layering(i: int) -> dict[str, Any]:
+        return {"regions": {"eyes": 0.5}, "speaking": True} if i % 9 == 4 else {}
+
+    kinds = [target("angry", bias=i / 3000, transition_s=[0.0, 0.7][i % 2], **layering(i)) for i in range(len(ids))]
+    targets = Targets.of(ids, kinds)
+
+    async def main() -> None:
+        listener = redis.asyncio.Redis.from_url(redis_server.url, socket_timeout=5)
+        async with (
+            hub_of(redis_server, "p") as mine,
+            hub_of(redis_server, "q") as theirs,
+            hub_of(redis_server, "p") as replica,
+            listener.pubsub() as pubsub,
+        ):
+            assert all([await h.wait_ready(10) for h in (mine, theirs, replica)])
+            await pubsub.subscribe("p:changes", "q:changes")
+            now = mine.now()
+            for hub in (mine, theirs):
+                c = hub.crowd
+                await hub.put(c.transition("h0", target("sad", transition_s=30), now - 1, hub.ttl_s))
+                f = flow({"left": [{"t": 0, "emotion": {"keyword": "sad"}}, {"t": 2, "emotion": {"vad": [0.1, 0, 0]}}]})
+                played = c.playback(
+                    "h1", f, now - 1, hub.ttl_s, transition_s=0.0, ease=1, bias_valence_weight=0.25, symmetric_mix=0.0
+                )
+                await hub.put(played)
+                await hub.put(c.transition("h2", target("happy", regions={"mouth": 0.3}, speaking=True), now, 60))
+            rev = await mine.put_targets(targets, now)
+            stored = await theirs.put_many(theirs.crowd.transitions(targets, now, theirs.ttl_s))
+            assert rev > 0 and {s.rev for s in stored} == {stored[0].rev}
+            published: dict[bytes, bytes] = {}
+            while len(published) < 2 or not all(b"n2499" in data for data in published.values()):
+                message = await pubsub.get_message(timeout=5)
+                assert message is not None
+                if message["type"] == "message":
+                    published[message["channel"]] = message["data"]
+            assert published[b"p:changes"].startswith(b'{"rev":%d,' % rev)
+            assert _without_revs(published[b"p:changes"]) == _without_revs(published[b"q:changes"])
+            raw = await asyncio.to_thread(lambda: [store.mget([f"{p}:avatar:{i}" for i in ids]) for p in "pq"])
+            assert all(isinstance(r, bytes) for r in raw[0] + raw[1])
+            assert [_without_revs(cast(bytes, r)) for r in raw[0]] == [_without_revs(cast(bytes, r)) for r in raw[1]]
+            a, b = mine.crowd, theirs.crowd
+            n = len(a._states)
+            assert n == len(b._states) == len(ids) + 1
+            for name in ROW_ARRAYS:
+                assert getattr(a, name)[:n].tobytes() == getattr(b, name)[:n].tobytes(), name
+            assert (a.flow_count, a.flows_generation, a.generation) == (b.flow_count, b.flows_generation, b.generation)
+            for avatar_id in ids:
+                x, y = a.get(avatar_id), b.get(avatar_id)
+                assert x is not None and y is not None and x.rev == rev and y.rev == stored[0].rev
+                assert _without_revs(encode_state(x)) == _without_revs(encode_state(y)), avatar_id
+            await until(lambda: all(getattr(replica.crowd.get(i), "rev", 0) == rev for i in ids))
+            for t in (now, now + 0.5, now + 2):
+                np.testing.assert_array_equal(
+                    evaluate([View(a, ids)], t)[1], evaluate([View(replica.crowd, ids)], t)[1]
+                )
+        await listener.aclose()
+
+    try:
+        run(main)
+    finally:
+        store.close()

@@ -9,9 +9,9 @@ asyncio + redis.asyncio; frames never cross Redis (each instance computes them f
   so they keep growing across a Redis restart that loses the data: a retry always lands with a newer
   revision than an original that landed before it (persisted: the counter key came back with it; lost:
   the original went with the data, and every replica drops it when it reloads).
-- A bulk write (put_many) is one script too, so one round trip: every record gets the same revision (the
-  ids are distinct, so one revision orders them as well as many would), is SET with the TTL, and the lot
-  goes out as ONE message on `{prefix}:changes`, the records one per line (orjson never writes a raw
+- A bulk write (put_targets, or put_many of states) is one script too, so one round trip: every record gets the
+  same revision (the ids are distinct, so one revision orders them as well as many would), is SET with the
+  TTL, and the lot goes out as ONE message on `{prefix}:changes`, the records one per line (orjson never writes a raw
   newline, so a single record is a message of one line and older messages read as they did); a replica
   applies it as the writer does (hub.base.APPLY_SLICE), so its stream sessions wake as the writer's do. The
   ids and the records go to the script as two arguments, each joined by newlines, not as one argument each.
@@ -42,11 +42,13 @@ import time
 from collections.abc import Awaitable, Sequence
 from typing import Any, cast
 
+import numpy as np
 import orjson
 
 from ..core.errors import AsymfaceError
 from ..stream.crowd import AvatarState, Crowd
-from ..stream.records import Tombstone, decode_record, encode_state
+from ..stream.pose import Targets
+from ..stream.records import Tombstone, decode_record, encode_moves, encode_state
 from .base import APPLY_SLICE, Hub, HubState, HubStatus, HubUnavailable, slices
 
 try:
@@ -374,6 +376,27 @@ class RedisHub(Hub):
         stored = await self._apply_many(states, rev)
         self._wrote(rev)
         return stored
+
+    async def put_targets(self, targets: Targets, now: float) -> int:
+        """Hub.put_targets as put_many writes, without the states in between: each slice's moves (Crowd.moves)
+        are encoded column by column (records.encode_moves, the bytes encode_state gives), and filed column by
+        column (Crowd.file_moves) once the script answered, from the origins they were encoded with."""
+        if not len(targets):
+            return 0
+        made: dict[int, tuple[list[AvatarState], np.ndarray]] = {}  # by the slice's lo
+        records: list[bytes] = []
+        async for lo, hi in slices(len(targets)):  # a slice at a time, the loop free in between (as above)
+            states, origins = made[lo] = self.crowd.moves(targets, now, self.ttl_s, lo, hi)
+            records.append(encode_moves(states, origins, targets.poses[lo:hi]))
+        client = self._ready_client()
+        self._check_room_many(targets.ids)  # after the last yield: nothing comes in between it and the script
+        ttl_ms = max(1, round(self.ttl_s * 1000))
+        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, "\n".join(targets.ids), b"\n".join(records))
+        rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
+        async for lo, hi in slices(len(targets)):
+            self.crowd.file_moves(*made[lo], targets, rev, lo, hi)
+        self._wrote(rev)
+        return rev
 
     def _wrote(self, rev: int) -> None:
         """Note a revision this instance wrote and applied (see _written)."""

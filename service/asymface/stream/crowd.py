@@ -325,12 +325,13 @@ class Crowd:
         """transition() of avatars lo:hi of `targets` (a bulk write) at `now`, with every origin from ONE View.poses
         call: the same states (tests/api/test_avatars_bulk.py reads them back as single writes), where pose_at would
         cost a View and a blend per moving avatar, thousands of times."""
-        return self._transitions(targets, now, ttl, lo, hi, 0)[0]
+        return self.moves(targets, now, ttl, lo, hi)[0]
 
-    def _transitions(
-        self, targets: Targets, now: float, ttl: float, lo: int, hi: int | None, rev: int
+    def moves(
+        self, targets: Targets, now: float, ttl: float, lo: int = 0, hi: int | None = None
     ) -> tuple[list[AvatarState], np.ndarray]:
-        """transitions() made at revision `rev`, and the (k, 10) block their origins are the rows of."""
+        """transitions(), and the (k, 10) block their origins are the rows of: what file_moves writes (and
+        stream.records.encode_moves encodes) column by column."""
         ids = targets.ids[lo:hi]
         origins = np.ascontiguousarray(View(self, ids).poses(now)) if ids else np.zeros((0, POSE_SIZE))
         origins.setflags(write=False)
@@ -345,7 +346,7 @@ class Crowd:
             zip(*columns, strict=True), regions, speaking, strict=False
         ):
             layered, speaks = _layered(state, given_regions, given_speaking)
-            out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks, rev))
+            out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks))
         return out, origins
 
     def write_targets(
@@ -355,7 +356,21 @@ class Crowd:
         held state of that rev or newer is kept, as upsert keeps it. The columns are written from `targets` and
         the origins' block, not gathered back from thousands of states as _store gathers them
         (tests/stream/test_crowd.py compares the two crowds field by field)."""
-        made, origins = self._transitions(targets, now, ttl, lo, hi, rev)
+        made, origins = self.moves(targets, now, ttl, lo, hi)
+        self.file_moves(made, origins, targets, rev, lo, hi)
+
+    def file_moves(
+        self,
+        made: list[AvatarState],
+        origins: np.ndarray,
+        targets: Targets,
+        rev: int,
+        lo: int = 0,
+        hi: int | None = None,
+    ) -> None:
+        """upsert of what moves(targets, ..., lo, hi) made, stamped with `rev` (in place: states of rev 0 are their
+        writer's own), column by column from `targets` and the origins' block. The moves may have been made before
+        an await (the Redis hub's script): a state held meanwhile at `rev` or newer is kept, as upsert keeps it."""
         index_get, states, append = self._index.get, self._states, self._append
         rows: list[int] = []
         kept: list[int] = []  # positions in the slice of the states written
@@ -369,7 +384,7 @@ class Crowd:
                 row = append(state.id)
             elif held is not None and held.flow is not None:
                 flows_dropped += 1
-            states[row] = state
+            states[row] = state.with_rev(rev)
             rows.append(row)
             kept.append(k)
         if not rows:
@@ -378,6 +393,7 @@ class Crowd:
         every = len(kept) == len(made)
         chosen = slice(None) if every else np.array(kept, dtype=np.intp)
         target = targets.poses[lo:hi][chosen]
+        now = made[0].start
         self.origin[at] = origins[chosen]
         self.target[at] = target
         self.start[at] = now

@@ -15,7 +15,10 @@ without "regions" or "speaking" (written before they existed) reads as no layeri
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain, repeat
+from operator import attrgetter, is_
 from typing import Any
 
 import numpy as np
@@ -26,7 +29,7 @@ from .crowd import AvatarState
 from .outputs import DEFAULT_REGIONS, Regions4
 from .pose import POSE_SIZE
 
-__all__ = ["Tombstone", "decode_record", "encode_state", "encode_tombstone"]
+__all__ = ["Tombstone", "decode_record", "encode_moves", "encode_state", "encode_tombstone"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,9 @@ class Tombstone:
 
     id: str
     rev: int
+
+
+_NUMPY = orjson.OPT_SERIALIZE_NUMPY
 
 
 def _track(track: Track) -> dict[str, Any]:
@@ -65,6 +71,63 @@ def encode_state(state: AvatarState, *, with_rev: bool = True) -> bytes:
         "speaking": state.speaking,
     }
     return orjson.dumps({"rev": state.rev, **doc} if with_rev else doc)
+
+
+#: What goes around each field of a record without rev and without a flow, in encode_state's order.
+_MOVE_PIECES = (
+    b'{"id":"',
+    b'","start":',
+    b',"transition_s":',
+    b',"ease":',
+    b',"origin":[',
+    b'],"target":[',
+    b'],"expires":',
+    b',"flow":null,"regions":',
+    b',"speaking":',
+    b"}\n",
+)
+_MOVE_FIELDS = attrgetter("id", "start", "transition_s", "ease", "expires", "regions", "speaking")
+_JSON_BOOLS = {False: b"false", True: b"true"}
+
+
+def encode_moves(states: Sequence[AvatarState], origins: np.ndarray, targets: np.ndarray) -> bytes:
+    """b"\\n".join(encode_state(s, with_rev=False) for s in states), for states without flows whose origins and
+    targets are the rows of the (k, 10) blocks given (Crowd.moves makes them so): a bulk write's records, the form
+    the Redis script takes, column by column.
+
+    No dict and no dumps per state: one dumps per column, cut at its separators (orjson writes a float the same
+    from a list as alone, and a float64 array's numbers as the floats they are), joined with the constant pieces
+    in between at C speed. Ids need no escaping: they match AVATAR_ID_PATTERN. tests/stream/test_records.py holds
+    it to encode_state byte for byte.
+    """
+    if not states:
+        return b""
+    ids, starts, spans, eases, expires, regions, speaking = zip(*map(_MOVE_FIELDS, states), strict=True)
+    if all(map(is_, regions, repeat(regions[0]))):  # (a bulk write's usual case: one layering for all)
+        layers: Any = repeat(orjson.dumps(regions[0]))
+    else:
+        layers = map(orjson.dumps, regions)
+    columns = (
+        map(str.encode, ids),
+        _cut(starts, b","),
+        _cut(spans, b","),
+        _cut(eases, b","),
+        _cut(origins, b"],["),
+        _cut(targets, b"],["),
+        _cut(expires, b","),
+        layers,
+        map(_JSON_BOOLS.__getitem__, speaking),
+    )
+    p = [repeat(piece) for piece in _MOVE_PIECES]
+    fields = zip(p[0], *chain.from_iterable(zip(columns, p[1:], strict=True)), strict=False)  # (pieces: endless)
+    return b"".join(chain.from_iterable(fields))[:-1]
+
+
+def _cut(values: Any, separator: bytes) -> list[bytes]:
+    """A column's values as orjson writes each (a (k, m) array: each row's numbers), from one dumps."""
+    text = orjson.dumps(np.ascontiguousarray(values) if isinstance(values, np.ndarray) else values, option=_NUMPY)
+    inner = text[2:-2] if separator == b"],[" else text[1:-1]
+    return inner.split(separator)
 
 
 def encode_tombstone(tombstone: Tombstone) -> bytes:
