@@ -339,8 +339,10 @@ def test_put_targets_stores_publishes_and_applies_what_put_many_of_the_transitio
             n = len(a._states)
             assert n == len(b._states) == len(ids) + 1
             for name in ROW_ARRAYS:
-                assert getattr(a, name)[:n].tobytes() == getattr(b, name)[:n].tobytes(), name
-            assert (a.flow_count, a.flows_generation, a.generation) == (b.flow_count, b.flows_generation, b.generation)
+                if name != "rev":  # (Redis' clock: each prefix's write has its own)
+                    assert getattr(a, name)[:n].tobytes() == getattr(b, name)[:n].tobytes(), name
+            assert (a.rev[1:n] == rev).all() and (b.rev[1:n] == stored[0].rev).all()
+            assert (a.flow_count, a.flows_generation) == (b.flow_count, b.flows_generation)
             for avatar_id in ids:
                 x, y = a.get(avatar_id), b.get(avatar_id)
                 assert x is not None and y is not None and x.rev == rev and y.rev == stored[0].rev

@@ -13,7 +13,7 @@ from asymface.core.asymmetry import compose
 from asymface.core.flows import Flow, render
 from asymface.stream import crowd as crowd_module
 from asymface.stream import pose as pose_module
-from asymface.stream.crowd import Crowd, TooManyAvatars, check_avatar_id
+from asymface.stream.crowd import AvatarState, Crowd, TooManyAvatars, check_avatar_id
 from asymface.stream.pose import Target, Targets, faces
 from asymface.stream.views import View, evaluate
 
@@ -432,7 +432,8 @@ def test_write_targets_makes_the_crowd_that_upserting_transitions_makes() -> Non
         for i in range(len(chosen))
     ]
     targets = Targets.of(chosen, kinds)
-    before = written.version
+    before, generation = written.version, written.generation
+    assert upserted.generation == generation
     written.write_targets(targets, 2.0, TTL, 40, 0, 10)
     written.write_targets(targets, 2.0, TTL, 40, 10)
     states = [state.with_rev(40) for state in upserted.transitions(targets, 2.0, TTL)]
@@ -442,11 +443,9 @@ def test_write_targets_makes_the_crowd_that_upserting_transitions_makes() -> Non
     n = len(written._states)
     for name in crowd_module.ROW_ARRAYS:
         assert getattr(written, name)[:n].tobytes() == getattr(upserted, name)[:n].tobytes(), name
-    assert (written.flow_count, written.flows_generation, written.generation) == (
-        upserted.flow_count,
-        upserted.flows_generation,
-        upserted.generation,
-    )
+    assert (written.flow_count, written.flows_generation) == (upserted.flow_count, upserted.flows_generation)
+    # New ids change the generation (views re-resolve their rows): once for a slice of them, once each for upsert.
+    assert written.generation == generation + 1 and upserted.generation == generation + 10
     assert written._expiry_floor == upserted._expiry_floor
     for avatar_id in chosen:  # (the others hold each crowd's own Flow objects)
         mine, theirs = written.get(avatar_id), upserted.get(avatar_id)
@@ -457,3 +456,35 @@ def test_write_targets_makes_the_crowd_that_upserting_transitions_makes() -> Non
     assert written.get("a22").rev == 50  # type: ignore[union-attr]
     for t in (2.0, 2.3, 5.0):
         assert evaluate([View(written, ids)], t)[1].tobytes() == evaluate([View(upserted, ids)], t)[1].tobytes()
+
+
+def _fields(state: AvatarState | None) -> dict[str, Any]:
+    assert state is not None
+    return {k: v.tobytes() if isinstance(v, np.ndarray) else v for k, v in state.__dict__.items()}
+
+
+def test_rows_filed_by_columns_read_as_the_states_written_through_drops_rewrites_and_expiry() -> None:
+    """file_moves keeps no state object: each is built from its row when read (and kept), and every other reader
+    (upsert's rev check, remove, drops that move rows, prune, flows) goes by the columns it wrote."""
+    c, w = crowd()
+    w.play("p", flow({"left": [{"t": 0, "emotion": {"keyword": "sad"}}]}), now=0.5)  # rev 1, a flow
+    ids = [f"m{i}" for i in range(6)] + ["p"]
+    kinds = [target("happy", bias=i / 10, transition_s=0.5 * (i % 2)) for i in range(len(ids))]
+    moves = c.moves(Targets.of(ids, kinds), 1.0, TTL)
+    c.file_moves(moves, 3)
+    assert c.flow_count == 0 and len(c) == 7 and c._states[1:] == [None] * 7
+    expected = {s.id: dataclasses.replace(s, rev=3) for s in moves.states()}
+    for avatar_id in ids:
+        assert _fields(c.get(avatar_id)) == _fields(expected[avatar_id])
+        assert c.get(avatar_id) is c.get(avatar_id)  # built once, then kept
+    assert c.get("m5", now=1.0 + TTL) is None
+    c2, _ = crowd()
+    c2.file_moves(c2.moves(Targets.of(ids, kinds), 1.0, TTL), 3)
+    assert c.remove("m1") and not c.remove("m2", rev=2) and c.row("m5") == 3  # the last row moved into m1's
+    assert _fields(c.get("m5")) == _fields(expected["m5"]) and _fields(c2.get("m4")) == _fields(expected["m4"])
+    assert c2.remove("m0") and c2._states[2] is None and _fields(c2.get("m5")) == _fields(expected["m5"])  # unbuilt
+    older = dataclasses.replace(c.transition("m3", target("sad"), 2.0, TTL), rev=2)
+    newer = dataclasses.replace(older, rev=4)
+    assert c.upsert([older]) == [] and c.upsert([newer]) == [newer] and c.get("m3") is newer
+    assert c.rev[c.row("m3")] == 4 and c.remove("m2", rev=3)
+    assert sorted(c.prune(1.0 + TTL)) == ["m0", "m4", "m5", "p"] and sorted(c) == ["m3"]

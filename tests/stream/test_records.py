@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import orjson
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asymface.stream.crowd import AvatarState, Crowd
+from asymface.stream.crowd import Crowd, Moves
 from asymface.stream.records import Tombstone, decode_record, encode_moves, encode_state, encode_tombstone
 from asymface.stream.views import View, evaluate
 
@@ -52,38 +54,29 @@ def test_garbage_is_a_value_error(data: bytes) -> None:
 
 
 _FLOATS = st.floats(allow_nan=False, allow_infinity=False)
-_POSES = st.lists(st.lists(_FLOATS, min_size=10, max_size=10), min_size=1, max_size=8)
+_ROWS = st.lists(st.lists(_FLOATS, min_size=10, max_size=10), min_size=1, max_size=8)
 
 
-@given(
-    origins=_POSES,
-    data=st.data(),
-)
+@given(origins=_ROWS, data=st.data())
 @settings(max_examples=60, deadline=None)
 def test_a_bulk_writes_records_are_encode_states_bytes(origins: list[list[float]], data: st.DataObject) -> None:
-    """encode_moves, column by column, against encode_state one state at a time: any floats (zeros of both signs,
-    tiny and huge ones), ints where the wire allows them, one layering shared or one each, every id character."""
+    """encode_moves, column by column, against encode_state of each of the moves' states: any floats (zeros of both
+    signs, tiny and huge ones), ints where the wire allows them, every id character, any layering."""
     k = len(origins)
-    o = np.array(origins)
-    t = np.array(data.draw(st.lists(st.lists(_FLOATS, min_size=10, max_size=10), min_size=k, max_size=k)))
-    ids = data.draw(st.lists(st.from_regex(r"[A-Za-z0-9_.-]{1,64}", fullmatch=True), min_size=k, max_size=k))
+    rows = st.lists(st.lists(_FLOATS, min_size=10, max_size=10), min_size=k, max_size=k)
     numbers = st.one_of(_FLOATS, st.integers(-(10**6), 10**6))
-    shared = (1.0, 0.5, 0.0, 1.0)
-    regions = data.draw(st.one_of(st.just([shared] * k), st.lists(st.tuples(*[_FLOATS] * 4), min_size=k, max_size=k)))
-    states = [
-        AvatarState.moving(
-            ids[i],
-            data.draw(numbers),
-            data.draw(numbers),
-            data.draw(st.integers(0, 5)),
-            o[i],
-            t[i],
-            data.draw(numbers),
-            regions[i],
-            data.draw(st.booleans()),
-            rev=0,
-        )
-        for i in range(k)
-    ]
-    assert encode_moves(states, o, t) == b"\n".join(encode_state(s, with_rev=False) for s in states)
-    assert encode_moves([], o[:0], t[:0]) == b""
+    regions = st.lists(st.lists(st.floats(0, 1), min_size=4, max_size=4), min_size=k, max_size=k)
+    moves = Moves(
+        ids=data.draw(st.lists(st.from_regex(r"[A-Za-z0-9_.-]{1,64}", fullmatch=True), min_size=k, max_size=k)),
+        now=data.draw(numbers),
+        expires=data.draw(numbers),
+        origins=np.array(origins),
+        targets=np.array(data.draw(rows)),
+        spans=data.draw(st.lists(numbers, min_size=k, max_size=k)),
+        eases=data.draw(st.lists(st.integers(0, 5), min_size=k, max_size=k)),
+        regions=np.array(data.draw(st.one_of(st.just([[1.0] * 4] * k), regions))),
+        speaking=np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k))),
+    )
+    assert encode_moves(moves) == b"\n".join(encode_state(s, with_rev=False) for s in moves.states())
+    empty = dataclasses.replace(moves, ids=[], origins=moves.origins[:0], targets=moves.targets[:0], spans=[], eases=[])
+    assert encode_moves(empty) == b""

@@ -42,11 +42,10 @@ import time
 from collections.abc import Awaitable, Sequence
 from typing import Any, cast
 
-import numpy as np
 import orjson
 
 from ..core.errors import AsymfaceError
-from ..stream.crowd import AvatarState, Crowd
+from ..stream.crowd import AvatarState, Crowd, Moves
 from ..stream.pose import Targets
 from ..stream.records import Tombstone, decode_record, encode_moves, encode_state
 from .base import APPLY_SLICE, Hub, HubState, HubStatus, HubUnavailable, slices
@@ -383,18 +382,18 @@ class RedisHub(Hub):
         column (Crowd.file_moves) once the script answered, from the origins they were encoded with."""
         if not len(targets):
             return 0
-        made: dict[int, tuple[list[AvatarState], np.ndarray]] = {}  # by the slice's lo
+        made: dict[int, Moves] = {}  # by the slice's lo
         records: list[bytes] = []
         async for lo, hi in slices(len(targets)):  # a slice at a time, the loop free in between (as above)
-            states, origins = made[lo] = self.crowd.moves(targets, now, self.ttl_s, lo, hi)
-            records.append(encode_moves(states, origins, targets.poses[lo:hi]))
+            moves = made[lo] = self.crowd.moves(targets, now, self.ttl_s, lo, hi)
+            records.append(encode_moves(moves))
         client = self._ready_client()
         self._check_room_many(targets.ids)  # after the last yield: nothing comes in between it and the script
         ttl_ms = max(1, round(self.ttl_s * 1000))
         args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, "\n".join(targets.ids), b"\n".join(records))
         rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
-        async for lo, hi in slices(len(targets)):
-            self.crowd.file_moves(*made[lo], targets, rev, lo, hi)
+        async for lo, _ in slices(len(targets)):
+            self.crowd.file_moves(made[lo], rev)
         self._wrote(rev)
         return rev
 

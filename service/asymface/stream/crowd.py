@@ -50,6 +50,7 @@ __all__ = [
     "AVATAR_ID_PATTERN",
     "AvatarState",
     "Crowd",
+    "Moves",
     "TooManyAvatars",
     "UnknownAvatar",
     "Watcher",
@@ -180,8 +181,49 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+@dataclass(frozen=True, eq=False)
+class Moves:
+    """Slice lo:hi of a bulk write's transitions at `now` (Crowd.moves), column by column, without an AvatarState
+    each: Crowd.file_moves writes them, stream.records.encode_moves encodes them, and `states()` are the
+    transitions they stand for. ids distinct; origins and targets (k, 10) float64 read-only; regions (k, 4) and
+    speaking (k,) each avatar's layering (the given one, else the avatar's, else the defaults)."""
+
+    ids: list[str]
+    now: float
+    expires: float
+    origins: np.ndarray
+    targets: np.ndarray
+    spans: list[float]
+    eases: list[int]
+    regions: np.ndarray
+    speaking: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def states(self) -> list[AvatarState]:
+        """The transitions (rev 0), as Crowd.transition makes each."""
+        moving, now, expires = AvatarState.moving, self.now, self.expires
+        layers = map(_regions4, self.regions.tolist())
+        columns = (self.ids, self.spans, self.eases, self.origins, self.targets, layers, self.speaking.tolist())
+        return [
+            moving(avatar_id, now, span, ease, origin, target, expires, regions, speaking)
+            for avatar_id, span, ease, origin, target, regions, speaking in zip(*columns, strict=True)
+        ]
+
+
+def _regions4(weights: list[float]) -> Regions4:
+    """A row of Crowd.regions as a state's regions (DEFAULT_REGIONS itself when it is that)."""
+    regions = (weights[0], weights[1], weights[2], weights[3])
+    return DEFAULT_REGIONS if regions == DEFAULT_REGIONS else regions
+
+
 class Crowd:
     """Avatars in struct-of-arrays form, row 0 the neutral sentinel. Not thread-safe; one event loop owns it.
+
+    A row's AvatarState is kept as written (upsert), or, for a bulk write filed column by column (file_moves),
+    built from the row's columns when first read (`_state`) and kept from then on: a bulk write makes no object
+    per avatar. Either way it is the state written, field for field (tests/stream/test_crowd.py).
 
     `generation` changes whenever ids gain, lose or change rows (views re-resolve their rows then);
     `flows_generation` whenever a flow starts or stops anywhere (views update their FlowBank then, from
@@ -205,7 +247,10 @@ class Crowd:
 
     def _allocate(self, capacity: int) -> None:
         self._index: dict[str, int] = {}
+        # Per row: its state, or None where file_moves filed one by columns (built when read: _state); and its id.
         self._states: list[AvatarState | None] = [None]
+        self._ids: list[str] = [""]
+        self.rev = np.zeros(capacity, dtype=np.int64)
         # Column-major, (10, capacity) seen as (capacity, 10): View.poses reads them in runs of avatars.
         self.origin = _column_major(capacity)
         self.target = _column_major(capacity)
@@ -253,9 +298,32 @@ class Crowd:
     def get(self, avatar_id: str, now: float | None = None) -> AvatarState | None:
         """The avatar's state, or None; with `now`, an expired avatar is None even before `prune`."""
         row = self._index.get(avatar_id)
-        state = None if row is None else self._states[row]
-        if state is not None and now is not None and state.expires <= now:
+        if row is None:
             return None
+        state = self._state(row)
+        if now is not None and state.expires <= now:
+            return None
+        return state
+
+    def _state(self, row: int) -> AvatarState:
+        """The state of a row in the index: the one written, or the one file_moves filed, built from the columns
+        (and kept: its identity lasts until the row is written again, as a written state's does)."""
+        state = self._states[row]
+        if state is None:
+            regions = _regions4(self.regions[row].tolist())
+            origin, target = _frozen(self.origin[row].copy()), _frozen(self.target[row].copy())
+            state = self._states[row] = AvatarState.moving(
+                self._ids[row],
+                float(self.start[row]),
+                float(self.span[row]),
+                int(self.ease[row]),
+                origin,
+                target,
+                float(self.expires[row]),
+                regions,
+                bool(self.speaking[row]),
+                int(self.rev[row]),
+            )
         return state
 
     def row(self, avatar_id: str) -> int:
@@ -274,7 +342,7 @@ class Crowd:
         return state.flow
 
     def states(self) -> list[AvatarState]:
-        return [s for s in self._states[1:] if s is not None]
+        return [self._state(row) for row in range(1, len(self._states))]
 
     def pose_at(self, avatar_id: str, t: float) -> np.ndarray:
         """(10,) float64: the pose the avatar shows at t (neutral when absent), View.poses' to the bit."""
@@ -325,101 +393,82 @@ class Crowd:
         """transition() of avatars lo:hi of `targets` (a bulk write) at `now`, with every origin from ONE View.poses
         call: the same states (tests/api/test_avatars_bulk.py reads them back as single writes), where pose_at would
         cost a View and a blend per moving avatar, thousands of times."""
-        return self.moves(targets, now, ttl, lo, hi)[0]
+        return self.moves(targets, now, ttl, lo, hi).states()
 
-    def moves(
-        self, targets: Targets, now: float, ttl: float, lo: int = 0, hi: int | None = None
-    ) -> tuple[list[AvatarState], np.ndarray]:
-        """transitions(), and the (k, 10) block their origins are the rows of: what file_moves writes (and
-        stream.records.encode_moves encodes) column by column."""
+    def moves(self, targets: Targets, now: float, ttl: float, lo: int = 0, hi: int | None = None) -> Moves:
+        """The transitions of avatars lo:hi of `targets` at `now` as columns (see Moves): the origins from one
+        View.poses call, each avatar's layering from its row (row 0, an absent avatar's, holds the defaults)."""
         ids = targets.ids[lo:hi]
         origins = np.ascontiguousarray(View(self, ids).poses(now)) if ids else np.zeros((0, POSE_SIZE))
         origins.setflags(write=False)
-        expires = now + ttl
-        regions = repeat(None) if targets.regions is None else targets.regions[lo:hi]
-        speaking = repeat(None) if targets.speaking is None else targets.speaking[lo:hi]
-        held = map(self._states.__getitem__, map(self._index.get, ids, repeat(0)))  # (row 0 holds None)
-        moving = AvatarState.moving
-        columns = (ids, held, origins, targets.poses[lo:hi], targets.spans[lo:hi], targets.eases[lo:hi])
-        out = []
-        for (avatar_id, state, origin, pose, span, ease), given_regions, given_speaking in zip(
-            zip(*columns, strict=True), regions, speaking, strict=False
-        ):
-            layered, speaks = _layered(state, given_regions, given_speaking)
-            out.append(moving(avatar_id, now, span, ease, origin, pose, expires, layered, speaks))
-        return out, origins
+        rows = self.rows(ids)
+        regions, speaking = self.regions[rows], self.speaking[rows]
+        if targets.regions is not None:
+            given = [(k, r) for k, r in enumerate(targets.regions[lo:hi]) if r is not None]
+            if given:
+                regions[[k for k, _ in given]] = [r for _, r in given]
+        if targets.speaking is not None:
+            told = [(k, b) for k, b in enumerate(targets.speaking[lo:hi]) if b is not None]
+            if told:
+                speaking[[k for k, _ in told]] = [b for _, b in told]
+        poses = targets.poses[lo:hi]
+        return Moves(ids, now, now + ttl, origins, poses, targets.spans[lo:hi], targets.eases[lo:hi], regions, speaking)
 
     def write_targets(
         self, targets: Targets, now: float, ttl: float, rev: int, lo: int = 0, hi: int | None = None
     ) -> None:
         """upsert of transitions(targets, now, ttl, lo, hi) stamped with `rev` (a bulk write), to the same crowd: a
-        held state of that rev or newer is kept, as upsert keeps it. The columns are written from `targets` and
-        the origins' block, not gathered back from thousands of states as _store gathers them
-        (tests/stream/test_crowd.py compares the two crowds field by field)."""
-        made, origins = self.moves(targets, now, ttl, lo, hi)
-        self.file_moves(made, origins, targets, rev, lo, hi)
+        held state of that rev or newer is kept, as upsert keeps it (tests/stream/test_crowd.py compares the two
+        crowds field by field)."""
+        self.file_moves(self.moves(targets, now, ttl, lo, hi), rev)
 
-    def file_moves(
-        self,
-        made: list[AvatarState],
-        origins: np.ndarray,
-        targets: Targets,
-        rev: int,
-        lo: int = 0,
-        hi: int | None = None,
-    ) -> None:
-        """upsert of what moves(targets, ..., lo, hi) made, stamped with `rev` (in place: states of rev 0 are their
-        writer's own), column by column from `targets` and the origins' block. The moves may have been made before
-        an await (the Redis hub's script): a state held meanwhile at `rev` or newer is kept, as upsert keeps it."""
-        index_get, states, append = self._index.get, self._states, self._append
-        rows: list[int] = []
-        kept: list[int] = []  # positions in the slice of the states written
-        flows_dropped = 0
-        for k, state in enumerate(made):
-            row = index_get(state.id)
-            held = None if row is None else states[row]
-            if held is not None and held.rev >= rev:
-                continue
-            if row is None:
-                row = append(state.id)
-            elif held is not None and held.flow is not None:
-                flows_dropped += 1
-            states[row] = state.with_rev(rev)
-            rows.append(row)
-            kept.append(k)
-        if not rows:
+    def file_moves(self, moves: Moves, rev: int) -> None:
+        """upsert of moves.states() stamped with `rev`, column by column: no state is made (each is built from its
+        row when read, see _state), the rows written with one assignment per array. The moves may have been made
+        before an await (the Redis hub's script): a state held meanwhile at `rev` or newer is kept, as upsert keeps
+        it, and ids that came meanwhile are found."""
+        ids = moves.ids
+        if not ids:
             return
-        at = np.array(rows, dtype=np.intp)
-        every = len(kept) == len(made)
-        chosen = slice(None) if every else np.array(kept, dtype=np.intp)
-        target = targets.poses[lo:hi][chosen]
-        now = made[0].start
-        self.origin[at] = origins[chosen]
+        rows = self.rows(ids)
+        held = rows > 0
+        written = ~(held & (self.rev[rows] >= rev))
+        if not written.any():
+            return
+        flows_dropped = int(np.count_nonzero(self.has_flow[rows[written & held]]))
+        fresh = np.flatnonzero(~held)
+        if fresh.size:
+            rows[fresh] = self._append_many([ids[k] for k in fresh.tolist()])
+        every = bool(written.all())
+        chosen: slice | np.ndarray = slice(None) if every else np.flatnonzero(written)
+        at = rows[chosen]
+        states = self._states
+        for row in at.tolist():
+            states[row] = None  # (a C-level store each; the state is built when read)
+        target = moves.targets[chosen]
+        now = moves.now
+        self.rev[at] = rev
+        self.origin[at] = moves.origins[chosen]
         self.target[at] = target
         self.start[at] = now
-        span_of = np.array(targets.spans[lo:hi], dtype=np.float64)[chosen]
+        span_of = np.array(moves.spans, dtype=np.float64)[chosen]
         self.span[at] = span_of
-        self.ease[at] = np.array(targets.eases[lo:hi])[chosen]
+        self.ease[at] = np.array(moves.eases)[chosen]
         self.settle[at] = now + span_of  # AvatarState.settle without a flow: start + transition_s, the same IEEE sum
         self.flow_end[at] = math.inf
-        expires = made[0].expires
-        self.expires[at] = expires
-        self._expiry_floor = min(self._expiry_floor, expires)
+        self.expires[at] = moves.expires
+        self._expiry_floor = min(self._expiry_floor, moves.expires)
         self.has_flow[at] = False
         self.flow_serial[at] = 0
-        layers = [made[k].regions for k in kept]
-        if all(map(operator.is_, layers, repeat(layers[0]))):
-            self.regions[at] = layers[0]
-        else:
-            self.regions[at] = np.array(layers, dtype=np.float64).reshape(len(rows), -1)
-        self.speaking[at] = [made[k].speaking for k in kept]
+        self.regions[at] = moves.regions[chosen]
+        self.speaking[at] = moves.speaking[chosen]
         self.rest_vad[at], self.rest_fpa[at] = faces(np.ascontiguousarray(target), self.beta)
         if flows_dropped:
             self.flow_count -= flows_dropped
             self.flows_generation += 1
         self.version += 1
         if self._watchers:
-            self._notify({made[k].id for k in kept})
+            self._notify(set(ids) if every else {ids[k] for k in np.flatnonzero(written).tolist()})
 
     def playback(
         self,
@@ -478,12 +527,12 @@ class Crowd:
         for state in states:
             row = self._index.get(state.id)
             if row is not None:
-                old = self._states[row]
-                assert old is not None
-                if old.rev >= state.rev:
+                old = self._states[row]  # None: filed by file_moves, whose columns tell its rev, and no flow
+                if (int(self.rev[row]) if old is None else old.rev) >= state.rev:
                     continue
-                flows_changed |= old.flow is not None
-                self.flow_count -= old.flow is not None
+                had_flow = old is not None and old.flow is not None
+                flows_changed |= had_flow
+                self.flow_count -= had_flow
             else:
                 row = self._append(state.id)
             self._states[row] = state
@@ -512,6 +561,7 @@ class Crowd:
         written = [state for state, _ in final.values()]
         if len(final) <= _ROW_BY_ROW:
             for row, (state, serial) in final.items():
+                self.rev[row] = state.rev
                 self.origin[row] = state.origin
                 self.target[row] = state.target
                 self.start[row] = state.start
@@ -528,7 +578,10 @@ class Crowd:
             self.rest_vad[rows], self.rest_fpa[rows] = self._rest_faces([_rest_pose(state) for state in written])
             return
         # The states' fields column by column: one C-level pass gathers them all, one transposes them.
-        start, span, ease, expires, flow, regions, speaking, origins, targets = zip(*map(_FIELDS, written), strict=True)
+        rev, start, span, ease, expires, flow, regions, speaking, origins, targets = zip(
+            *map(_FIELDS, written), strict=True
+        )
+        self.rev[rows] = rev
         self.origin[rows] = _stacked(origins)
         target = self.target[rows] = _stacked(targets)
         self.start[rows], self.span[rows], self.ease[rows], self.expires[rows] = start, span, ease, expires
@@ -573,9 +626,7 @@ class Crowd:
         row = self._index.get(avatar_id)
         if row is None:
             return False
-        state = self._states[row]
-        assert state is not None
-        if rev is not None and state.rev > rev:
+        if rev is not None and self.rev[row] > rev:
             return False
         self._drop(row)
         return True
@@ -615,18 +666,28 @@ class Crowd:
     # --- rows ---------------------------------------------------------------------------------------
 
     def _id_of(self, row: int) -> str:
-        state = self._states[row]
-        assert state is not None
-        return state.id
+        return self._ids[row]
 
     def _append(self, avatar_id: str) -> int:
         row = len(self._states)
         if row == self.origin.shape[0]:
             self._grow(2 * row)
         self._states.append(None)
+        self._ids.append(avatar_id)
         self._index[avatar_id] = row
         self.generation += 1
         return row
+
+    def _append_many(self, ids: list[str]) -> np.ndarray:
+        """_append of each of `ids` (none held, no repeats), at once: their rows."""
+        first, n = len(self._states), len(ids)
+        if first + n > self.origin.shape[0]:
+            self._grow(max(2 * self.origin.shape[0], first + n))
+        self._states.extend(repeat(None, n))
+        self._ids.extend(ids)
+        self._index.update(zip(ids, range(first, first + n), strict=True))
+        self.generation += 1
+        return np.arange(first, first + n, dtype=np.intp)
 
     def _grow(self, capacity: int) -> None:
         for name in ROW_ARRAYS:
@@ -640,30 +701,30 @@ class Crowd:
 
     def _drop(self, row: int) -> None:
         """Swap the last row into `row` and shrink by one."""
-        state = self._states[row]
-        assert state is not None
-        del self._index[state.id]
-        if state.flow is not None:
+        avatar_id = self._ids[row]
+        del self._index[avatar_id]
+        if self.has_flow[row]:
             self.flow_count -= 1
             self.flows_generation += 1
         last = len(self._states) - 1
         if row != last:
-            moved = self._states[last]
-            assert moved is not None
-            self._states[row] = moved
-            self._index[moved.id] = row
+            moved = self._ids[last]
+            self._states[row], self._ids[row] = self._states[last], moved
+            self._index[moved] = row
             for name in ROW_ARRAYS:
                 a = getattr(self, name)
                 a[row] = a[last]
         self._states.pop()
+        self._ids.pop()
         self.generation += 1
         self.version += 1
         if self._watchers:
-            self._notify({state.id})
+            self._notify({avatar_id})
 
 
 #: The Crowd's arrays of one row per avatar (row 0 the neutral sentinel).
 ROW_ARRAYS = (
+    "rev",
     "origin",
     "target",
     "start",
@@ -702,7 +763,7 @@ def _layered(held: AvatarState | None, regions: Regions4 | None, speaking: bool 
 
 #: The fields Crowd._store gathers of many states at once, in one C-level pass.
 _FIELDS = operator.attrgetter(
-    "start", "transition_s", "ease", "expires", "flow", "regions", "speaking", "origin", "target"
+    "rev", "start", "transition_s", "ease", "expires", "flow", "regions", "speaking", "origin", "target"
 )
 
 

@@ -15,17 +15,15 @@ without "regions" or "speaking" (written before they existed) reads as no layeri
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import chain, repeat
-from operator import attrgetter, is_
 from typing import Any
 
 import numpy as np
 import orjson
 
 from ..core.flows import Flow, Track
-from .crowd import AvatarState
+from .crowd import AvatarState, Moves
 from .outputs import DEFAULT_REGIONS, Regions4
 from .pose import POSE_SIZE
 
@@ -82,41 +80,35 @@ _MOVE_PIECES = (
     b',"origin":[',
     b'],"target":[',
     b'],"expires":',
-    b',"flow":null,"regions":',
-    b',"speaking":',
+    b',"flow":null,"regions":[',
+    b'],"speaking":',
     b"}\n",
 )
-_MOVE_FIELDS = attrgetter("id", "start", "transition_s", "ease", "expires", "regions", "speaking")
 _JSON_BOOLS = {False: b"false", True: b"true"}
 
 
-def encode_moves(states: Sequence[AvatarState], origins: np.ndarray, targets: np.ndarray) -> bytes:
-    """b"\\n".join(encode_state(s, with_rev=False) for s in states), for states without flows whose origins and
-    targets are the rows of the (k, 10) blocks given (Crowd.moves makes them so): a bulk write's records, the form
-    the Redis script takes, column by column.
+def encode_moves(moves: Moves) -> bytes:
+    """b"\\n".join(encode_state(s, with_rev=False) for s in moves.states()): a bulk write's records, the form the
+    Redis script takes, column by column.
 
-    No dict and no dumps per state: one dumps per column, cut at its separators (orjson writes a float the same
-    from a list as alone, and a float64 array's numbers as the floats they are), joined with the constant pieces
-    in between at C speed. Ids need no escaping: they match AVATAR_ID_PATTERN. tests/stream/test_records.py holds
-    it to encode_state byte for byte.
+    No state, no dict and no dumps per avatar: one dumps per column, cut at its separators (orjson writes a float
+    the same from a list as alone, and a float64 array's numbers as the floats they are), joined with the constant
+    pieces in between at C speed. Ids need no escaping: they match AVATAR_ID_PATTERN. tests/stream/test_records.py
+    holds it to encode_state byte for byte.
     """
-    if not states:
+    k = len(moves)
+    if not k:
         return b""
-    ids, starts, spans, eases, expires, regions, speaking = zip(*map(_MOVE_FIELDS, states), strict=True)
-    if all(map(is_, regions, repeat(regions[0]))):  # (a bulk write's usual case: one layering for all)
-        layers: Any = repeat(orjson.dumps(regions[0]))
-    else:
-        layers = map(orjson.dumps, regions)
     columns = (
-        map(str.encode, ids),
-        _cut(starts, b","),
-        _cut(spans, b","),
-        _cut(eases, b","),
-        _cut(origins, b"],["),
-        _cut(targets, b"],["),
-        _cut(expires, b","),
-        layers,
-        map(_JSON_BOOLS.__getitem__, speaking),
+        map(str.encode, moves.ids),
+        repeat(orjson.dumps(moves.now), k),
+        _cut(moves.spans, b","),
+        _cut(moves.eases, b","),
+        _cut(moves.origins, b"],["),
+        _cut(moves.targets, b"],["),
+        repeat(orjson.dumps(moves.expires), k),
+        _cut(moves.regions, b"],["),
+        map(_JSON_BOOLS.__getitem__, moves.speaking.tolist()),
     )
     p = [repeat(piece) for piece in _MOVE_PIECES]
     fields = zip(p[0], *chain.from_iterable(zip(columns, p[1:], strict=True)), strict=False)  # (pieces: endless)
