@@ -95,6 +95,10 @@ REFUSED_OR_OTHER: dict[str, Any] = {
     "a bool bias": [{"left": {"keyword": "sad"}, "bias": False}],
     "a vad out of range": [{"left": {"vad": [1.5, 0, 0]}}],
     "a huge integer": [{"left": {"vad": [10**400, 0, 0]}}],
+    "a huge integer beside a float": [{"left": {"vad": [0.5, 10**400, 0]}}],  # (sum() overflows)
+    "a null in a vad": [{"left": {"vad": [0, None, 0]}}],
+    "a dict in a vad": [{"left": {"vad": [0, 0, {}]}}],
+    "a bool beside a true string": [{"left": {"keyword": "sad", "dv": True}, "symmetric_source": "true"}],
     "a vad of two": [{"left": {"vad": [0, 0]}}],
     "a nested vad": [{"left": {"vad": [[0], 0, 0]}}],
     "keyword and vad": [{"left": {"keyword": "sad", "vad": [0, 0, 0]}}],

@@ -303,7 +303,7 @@ def plain_bulk(raw: bytes, lexicon: Lexicon, limit: int) -> Targets | None:
     ids = list(avatars)
     if not _AVATAR_IDS.fullmatch("\n".join(ids) + "\n"):  # (a fifth of the time of a fullmatch per id)
         return None
-    return plain_targets(ids, list(avatars.values()), lexicon)
+    return plain_targets(ids, list(avatars.values()), lexicon, raw)
 
 
 def plain_target(raw: bytes, lexicon: Lexicon) -> Target | None:
@@ -313,15 +313,15 @@ def plain_target(raw: bytes, lexicon: Lexicon) -> Target | None:
         doc = orjson.loads(raw)  # (never looser than pydantic's parser: see plain_bulk)
     except orjson.JSONDecodeError:
         return None
-    targets = plain_targets([""], [doc], lexicon)
+    targets = plain_targets([""], [doc], lexicon, raw)
     return None if targets is None else targets.target(0)
 
 
-def plain_targets(ids: list[str], docs: list[Any], lexicon: Lexicon) -> Targets | None:
-    """The avatars `ids`' AvatarTargets (parsed JSON) compiled as parse_target compiles them, all in one
-    compile_poses call, or None unless each is plainly of the common shape (api/plain.read_faces: no both,
-    regions or speaking) with valid values."""
-    plain = read_faces(docs, lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES)
+def plain_targets(ids: list[str], docs: list[Any], lexicon: Lexicon, text: bytes | None = None) -> Targets | None:
+    """The avatars `ids`' AvatarTargets (parsed JSON; from `text`, if given) compiled as parse_target compiles
+    them, all in one compile_poses call, or None unless each is plainly of the common shape (api/plain.read_faces:
+    no both, regions or speaking) with valid values."""
+    plain = read_faces(docs, lexicon, _PLAIN_NUMBERS, _PLAIN_CHOICES, text)
     if plain is None:
         return None
     n = len(docs)

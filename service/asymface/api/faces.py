@@ -234,7 +234,7 @@ def plain_batch(raw: bytes, most: int, lexicon: Lexicon) -> Batch | None:
     faces = doc.get("faces") if type(doc) is dict and len(doc) == 1 else None
     if type(faces) is not list or not 0 < len(faces) <= most:
         return None
-    plain = read_faces(faces, lexicon, FACE_NUMBERS, (SYMMETRIC_SOURCE,))  # a face's fields beside its sides
+    plain = read_faces(faces, lexicon, FACE_NUMBERS, (SYMMETRIC_SOURCE,), raw)  # a face's fields beside its sides
     if plain is None:
         return None
     n = len(faces)

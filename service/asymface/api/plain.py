@@ -86,9 +86,17 @@ class Plain:
 
 
 def read_faces(
-    items: list[Any], lexicon: Lexicon, numbers: Sequence[Number], choices: Sequence[Choice]
+    items: list[Any],
+    lexicon: Lexicon,
+    numbers: Sequence[Number],
+    choices: Sequence[Choice],
+    text: bytes | None = None,
 ) -> Plain | None:
-    """`items` (parsed JSON) read as elements with "left", "right" and the given fields, or None (see above)."""
+    """`items` (parsed JSON) read as elements with "left", "right" and the given fields, or None (see above).
+
+    `text`, the JSON they were parsed from, if given, spares a pass: a text without "true" and "false" (in a
+    string or not) holds no boolean, and the numbers' types are then checked by one sum(), which refuses every
+    other type but a bool (a third of the time of a type per value)."""
     fields = frozenset(("left", "right", *(f.name for f in numbers), *(f.name for f in choices)))
     try:  # dict.get refuses anything but a dict (TypeError): the elements and the sides are dicts past here
         lefts: list[Any] = list(map(dict.get, items, repeat("left")))
@@ -128,7 +136,13 @@ def read_faces(
     columns = [list(chain.from_iterable(vads))]
     columns += [list(map(dict.get, items, repeat(f.name), repeat(f.default))) for f in numbers]
     columns += [list(map(dict.get, sides, repeat(name), repeat(0.0))) for name in (_EDITS if edited else ())]
-    if not set(map(type, chain.from_iterable(columns))) <= _NUMBERS:
+    given = chain.from_iterable(columns)
+    if text is not None and b"true" not in text and b"false" not in text:
+        try:
+            sum(given)
+        except (TypeError, OverflowError):  # (OverflowError: an integer past the float range beside a float)
+            return None
+    elif not set(map(type, given)) <= _NUMBERS:
         return None
     picked = [list(map(dict.get, items, repeat(f.name), repeat(f.default))) for f in choices]
     for f, values in zip(choices, picked, strict=True):
