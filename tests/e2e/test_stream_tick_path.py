@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import Callable
+from typing import Any
 
 import httpx
 import numpy as np
@@ -75,3 +77,91 @@ def test_the_ticker_writes_resting_frames_without_waking_each_sessions_loop(monk
     # catch-up handed over), not for each of its frames: with one wake-up a frame this would be 300 or more.
     frames_sent = FRAMES * (BINARY_CLIENTS + 1)
     assert rings[0] < frames_sent // 3, (rings[0], frames_sent)
+
+
+def test_a_write_pushes_its_frame_from_the_write_before_its_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A session resting in the Ticker gets a write's push frame from the write itself (Streams.touched runs its
+    tick()): written before the PUT's answer goes out, no alarm rung, the frame showing the face written."""
+    events: list[str] = []
+    ring, touched = stream.Alarm.ring, stream.Streams.touched
+
+    def rung(self: stream.Alarm) -> None:
+        events.append("ring")
+        ring(self)
+
+    inside = [False]  # in a write's Streams.touched (not the Ticker's own tick)
+
+    def watched(self: stream.Streams, ids: object, *rest: object) -> None:
+        for alarm in self._alarms.values():
+            tick = alarm.tick
+            if tick is not None and not hasattr(tick, "counted"):
+
+                def inline(tick: Callable[[], float | None] = tick) -> float | None:
+                    if inside[0]:
+                        events.append("tick")
+                    return tick()
+
+                inline.counted = True  # type: ignore[attr-defined]
+                alarm.tick = inline
+        inside[0] = True
+        try:
+            touched(self, ids, *rest)  # type: ignore[arg-type]
+        finally:
+            inside[0] = False
+
+    monkeypatch.setattr(stream.Alarm, "ring", rung)
+    monkeypatch.setattr(stream.Streams, "touched", watched)
+    app = create_app(Settings())
+
+    async def answers(scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":  # (a WebSocket's send must stay uvicorn's own: api.stream.RawSend)
+            return await app(scope, receive, send)
+
+        async def sending(message: Any) -> None:
+            if message["type"] == "http.response.start" and scope["method"] == "PUT":
+                events.append("answer")
+            await send(message)
+
+        await app(scope, receive, sending)
+
+    words = ["happy", "sad"] * 5
+    clients = stream.INLINE_PUSHES + 2  # the first INLINE_PUSHES sessions a write asks get it inline, the rest wake
+    assert stream.INLINE_PUSHES > 0
+
+    async def watching(ws: ClientConnection) -> None:
+        await ws.send(json.dumps({"type": "hello", "fps": 60, "encoding": "binary", "changes_only": True}))
+        await ws.send(json.dumps({"type": "subscribe", "avatars": ["p"]}))
+
+    async def shown(ws: ClientConnection, word: str) -> float:
+        while True:
+            message = await asyncio.wait_for(ws.recv(), 10)
+            if isinstance(message, bytes):
+                lip = float(decode_binary(message).fpa[0, 0, 6])  # left FPA7, the lip corners
+                if (lip > 0) == (word == "happy") and abs(lip) > 1e-3:
+                    return lip
+
+    with serve_in_thread(answers) as port:
+
+        async def main() -> list[list[float]]:
+            lips = []
+            sockets = [await connect(f"ws://127.0.0.1:{port}/v1/stream") for _ in range(clients)]
+            try:
+                async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=10) as http:
+                    await asyncio.gather(*map(watching, sockets))
+                    for word in words:
+                        await asyncio.sleep(0.1)  # every session rests in the Ticker again
+                        events.append("put")
+                        r = await http.put("/v1/avatars/p", json={"left": {"keyword": word}, "transition_s": 0})
+                        assert r.status_code == 200
+                        lips.append(await asyncio.gather(*(shown(ws, word) for ws in sockets)))
+            finally:
+                for ws in sockets:
+                    await ws.close()
+            return lips
+
+        lips = asyncio.run(main())
+    assert len(lips) == len(words) and all(len(set(each)) == 1 for each in lips)  # one face for every session
+    writes = [w.split() for w in " ".join(events).split("put")[1:]]
+    # Each write, before its answer: INLINE_PUSHES ticks and the others' rings (after it, the woken ones' own steps).
+    served = sorted(["ring"] * (clients - stream.INLINE_PUSHES) + ["tick"] * stream.INLINE_PUSHES)
+    assert all(w.index("answer") == clients and sorted(w[:clients]) == served for w in writes), writes
