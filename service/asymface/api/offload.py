@@ -55,23 +55,45 @@ class Offload:
         return self._held
 
     def submit(self, fn: Callable[..., T], *args: object) -> asyncio.Future[T]:
-        """Start `fn(*args)` in a thread now; Busy if the pool is full. The future resolves on this loop."""
+        """Start `fn(*args)` in a thread now; Busy if the pool is full. The future resolves on this loop.
+
+        The thread hands its outcome to the loop with ONE call_soon_threadsafe (a wake-up of the loop), which both
+        counts the job off and resolves the future: asyncio.wrap_future and a done callback cost two, each a
+        write to the loop's wake-up pipe from a thread holding the GIL the loop then waits for."""
         if self._held >= self.capacity:
             raise Busy(self.name, self.capacity)
-        self._held += 1
-        job = self._pool.submit(fn, *args)
         loop = asyncio.get_running_loop()
-        job.add_done_callback(lambda _: self._released(loop))
-        return asyncio.wrap_future(job, loop=loop)
+        future: asyncio.Future[T] = loop.create_future()
+        settle = self._settle
+
+        def work() -> None:
+            try:
+                result = fn(*args)
+            except BaseException as exc:  # (the awaiting request raises it, as it would have itself)
+                outcome: tuple[T | None, BaseException | None] = (None, exc)
+            else:
+                outcome = (result, None)
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile: nobody waits any more
+                loop.call_soon_threadsafe(settle, future, *outcome)
+
+        self._held += 1
+        try:
+            self._pool.submit(work)
+        except BaseException:  # (a pool shut down: nothing runs, nothing is held)
+            self._held -= 1
+            raise
+        return future
 
     async def run(self, fn: Callable[..., T], *args: object) -> T:
         """`fn(*args)` in a thread; Busy when `workers` run and `queue` wait already."""
         return await self.submit(fn, *args)
 
-    def _released(self, loop: asyncio.AbstractEventLoop) -> None:
-        """In the worker thread, as a job ends: count it off on the loop (gone if the loop closed meanwhile)."""
-        with contextlib.suppress(RuntimeError):
-            loop.call_soon_threadsafe(self._release)
-
-    def _release(self) -> None:
+    def _settle(self, future: asyncio.Future[T], result: T | None, exc: BaseException | None) -> None:
+        """On the loop, as a job ends: count it off, and resolve its future (unless its request has gone)."""
         self._held -= 1
+        if future.cancelled():
+            return
+        if exc is not None:
+            future.set_exception(exc)
+        else:
+            future.set_result(result)  # type: ignore[arg-type]
