@@ -347,7 +347,11 @@ def test_put_targets_stores_publishes_and_applies_what_put_many_of_the_transitio
                 x, y = a.get(avatar_id), b.get(avatar_id)
                 assert x is not None and y is not None and x.rev == rev and y.rev == stored[0].rev
                 assert _without_revs(encode_state(x)) == _without_revs(encode_state(y)), avatar_id
-            await until(lambda: all(getattr(replica.crowd.get(i), "rev", 0) == rev for i in ids))
+            r = replica.crowd
+            await until(lambda: all(r.row(i) and r.rev[r.row(i)] == rev for i in ids))  # (row and rev: builds nothing)
+            for name in ROW_ARRAYS:  # the replica filed the message's slices column by column too, no state made
+                assert getattr(replica.crowd, name)[:n].tobytes() == getattr(a, name)[:n].tobytes(), name
+            assert replica.crowd._states[1:] == [None] * (n - 1)
             for t in (now, now + 0.5, now + 2):
                 np.testing.assert_array_equal(
                     evaluate([View(a, ids)], t)[1], evaluate([View(replica.crowd, ids)], t)[1]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import orjson
@@ -10,8 +11,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asymface.stream.crowd import Crowd, Moves
-from asymface.stream.records import Tombstone, decode_record, encode_moves, encode_state, encode_tombstone
+from asymface.stream.crowd import ROW_ARRAYS, Crowd, Moves
+from asymface.stream.pose import Targets
+from asymface.stream.records import (
+    Tombstone,
+    decode_moves,
+    decode_record,
+    encode_moves,
+    encode_state,
+    encode_tombstone,
+)
 from asymface.stream.views import View, evaluate
 
 from .helpers import BETA, crowd, flow, target
@@ -80,3 +89,47 @@ def test_a_bulk_writes_records_are_encode_states_bytes(origins: list[list[float]
     assert encode_moves(moves) == b"\n".join(encode_state(s, with_rev=False) for s in moves.states())
     empty = dataclasses.replace(moves, ids=[], origins=moves.origins[:0], targets=moves.targets[:0], spans=[], eases=[])
     assert encode_moves(empty) == b""
+
+
+def _bulk_lines(moves: Moves, rev: int) -> list[bytes]:
+    """The message put_targets publishes: each record of encode_moves with the rev the script puts first."""
+    return [b'{"rev":%d,' % rev + line[1:] for line in encode_moves(moves).split(b"\n")]
+
+
+def test_a_bulk_message_decodes_to_the_moves_it_was_encoded_from() -> None:
+    """decode_moves of a bulk write's message: the same moves, and the crowd file_moves makes of them is the one
+    decode_record and upsert make; anything else (a flow, another rev or time, a repeated id, a bad pose, an old
+    record without regions) is None, for decode_record to read one by one."""
+    c, w = crowd()
+    w.set("a", target("sad", transition_s=2.0), now=0.0)
+    w.set("b", target("happy", regions={"mouth": 0.25}, speaking=True), now=0.0)
+    ids = ["a", "b", "c", "d"]
+    kinds = [target("angry", bias=i / 4, transition_s=[0.0, 0.5][i % 2], ease="linear") for i in range(4)]
+    moves = c.moves(Targets.of(ids, kinds), 1.0, 60.0)
+    lines = _bulk_lines(moves, 7)
+    found = decode_moves(lines)
+    assert found is not None and found[1] == 7
+    decoded = found[0]
+    for name in ("ids", "now", "expires", "spans", "eases"):
+        assert getattr(decoded, name) == getattr(moves, name), name
+    for name in ("origins", "targets", "regions", "speaking"):
+        assert getattr(decoded, name).tobytes() == getattr(moves, name).tobytes(), name
+    filed, upserted = Crowd(BETA), Crowd(BETA)
+    filed.file_moves(decoded, 7)
+    upserted.upsert([decode_record(line) for line in lines])  # type: ignore[misc]
+    n = len(filed._states)
+    for name in ROW_ARRAYS:
+        assert getattr(filed, name)[:n].tobytes() == getattr(upserted, name)[:n].tobytes(), name
+    assert [encode_state(filed.get(i)) for i in ids] == [encode_state(upserted.get(i)) for i in ids]  # type: ignore[arg-type]
+    played = w.play("e", flow({"left": [{"t": 0, "emotion": {"keyword": "sad"}}]}), now=0.5)
+    others = {
+        "a flow": [*lines, encode_state(played)],
+        "two revs": [*lines[:2], *_bulk_lines(moves, 8)[2:]],
+        "a repeated id": [lines[0], lines[0]],
+        "a bad pose": [lines[0].replace(b'"origin":[', b'"origin":[1e999,'), *lines[1:]],
+        "no regions": [re.sub(rb',"regions":\[[^]]*\]', b"", lines[0]), *lines[1:]],
+        "not JSON": [*lines, b"{"],
+        "a tombstone": [*lines, encode_tombstone(Tombstone("z", 9))],
+    }
+    for name, message in others.items():
+        assert decode_moves(message) is None, name

@@ -47,8 +47,8 @@ import orjson
 from ..core.errors import AsymfaceError
 from ..stream.crowd import AvatarState, Crowd, Moves
 from ..stream.pose import Targets
-from ..stream.records import Tombstone, decode_record, encode_moves, encode_state
-from .base import APPLY_SLICE, Hub, HubState, HubStatus, HubUnavailable, slices
+from ..stream.records import Tombstone, decode_moves, decode_record, encode_moves, encode_state
+from .base import Hub, HubState, HubStatus, HubUnavailable, slices
 
 try:
     import redis.asyncio as aioredis
@@ -292,20 +292,29 @@ class RedisHub(Hub):
                     data: bytes = message["data"]
                     own = self._own(data)  # applied when its script answered: nothing to decode
                     lines = [] if own else data.split(b"\n") if b"\n" in data else [data]  # bulk records, or one
-                    for n, line in enumerate(lines):
-                        if n and n % APPLY_SLICE == 0:
-                            # A bulk write's message: decoding tens of thousands of records at once would
-                            # hold the loop, so it is decoded and applied a slice at a time, the loop free in between.
+                    # A bulk write's message: decoding tens of thousands of records at once would hold the loop, so
+                    # it is decoded and applied a slice at a time, the loop free in between. A slice of what
+                    # put_targets publishes (states without flows, of one rev and time) is decoded and filed
+                    # column by column (records.decode_moves, Crowd.file_moves), as the writer filed it; any
+                    # other, record by record.
+                    async for lo, hi in slices(len(lines)):
+                        moves = decode_moves(lines[lo:hi]) if len(lines) > 1 else None
+                        if moves is not None:
+                            await self._upsert(batch)  # (what came before it first)
+                            batch = []
+                            self.crowd.file_moves(*moves)
+                            continue
+                        for line in lines[lo:hi]:
+                            record = self._decode(line)
+                            if isinstance(record, AvatarState):
+                                batch.append(record)
+                            elif isinstance(record, Tombstone):
+                                await self._upsert(batch)
+                                batch = []
+                                self.crowd.remove(record.id, record.rev)
+                        if len(lines) > 1:
                             await self._upsert(batch)
                             batch = []
-                            await asyncio.sleep(0)
-                        record = self._decode(line)
-                        if isinstance(record, AvatarState):
-                            batch.append(record)
-                        elif isinstance(record, Tombstone):
-                            await self._upsert(batch)
-                            batch = []
-                            self.crowd.remove(record.id, record.rev)
                 if len(batch) >= BATCH:
                     break
                 message = await pubsub.get_message(timeout=0)

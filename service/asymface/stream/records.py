@@ -15,6 +15,7 @@ without "regions" or "speaking" (written before they existed) reads as no layeri
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import chain, repeat
 from typing import Any
@@ -27,7 +28,7 @@ from .crowd import AvatarState, Moves
 from .outputs import DEFAULT_REGIONS, Regions4
 from .pose import POSE_SIZE
 
-__all__ = ["Tombstone", "decode_record", "encode_moves", "encode_state", "encode_tombstone"]
+__all__ = ["Tombstone", "decode_moves", "decode_record", "encode_moves", "encode_state", "encode_tombstone"]
 
 
 @dataclass(frozen=True)
@@ -183,3 +184,52 @@ def _decode(doc: Any) -> AvatarState | Tombstone:
         regions=_regions(doc.get("regions")),
         speaking=bool(doc.get("speaking", False)),
     )
+
+
+#: The fields of a record encode_moves writes (a state without a flow), each once.
+_MOVE_KEYS = frozenset(
+    ("rev", "id", "start", "transition_s", "ease", "origin", "target", "expires", "flow", "regions", "speaking")
+)
+
+
+def decode_moves(lines: Sequence[bytes]) -> tuple[Moves, int] | None:
+    """Records (one per line: a bulk write's message) as Moves and their revision, as file_moves takes them: the
+    crowd decode_record and upsert would make of them, column by column. None unless every one is a state without
+    a flow with every field, all of one rev, start and expiry (what RedisHub.put_targets publishes) and valid as
+    decode_record checks it: those go through decode_record, record by record, as before."""
+    try:
+        docs = orjson.loads(b"[" + b",".join(lines) + b"]")
+    except orjson.JSONDecodeError:
+        return None
+    if not docs or set(map(type, docs)) != {dict} or set().union(*docs) != _MOVE_KEYS or set(map(len, docs)) != {11}:
+        return None
+    get: Any = dict.get  # (over parsed JSON: its values are checked below)
+    if list(map(get, docs, repeat("flow"))).count(None) != len(docs):
+        return None
+    ids = list(map(get, docs, repeat("id")))
+    try:  # (a set of unhashable values, a list or a dict where a number goes, raises TypeError)
+        revs, starts, expires = (set(map(get, docs, repeat(key))) for key in ("rev", "start", "expires"))
+    except TypeError:
+        return None
+    if len(revs) != 1 or len(starts) != 1 or len(expires) != 1 or set(map(type, ids)) != {str}:
+        return None
+    if len(set(ids)) != len(ids):  # (a write's ids are distinct; file_moves files each once)
+        return None
+    try:
+        rev, start, until = int(revs.pop()), float(starts.pop()), float(expires.pop())
+        spans = np.array(list(map(get, docs, repeat("transition_s"))), dtype=np.float64)
+        eases = np.array(list(map(get, docs, repeat("ease"))), dtype=np.int64)
+        poses = [np.array(list(map(get, docs, repeat(key))), dtype=np.float64) for key in ("origin", "target")]
+        regions = np.array(list(map(get, docs, repeat("regions"))), dtype=np.float64)
+        speaking = np.array(list(map(bool, map(get, docs, repeat("speaking")))), dtype=bool)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    k = len(docs)
+    if any(p.shape != (k, POSE_SIZE) or not np.isfinite(p).all() for p in poses) or regions.shape != (k, 4):
+        return None
+    if not ((regions >= 0.0) & (regions <= 1.0)).all() or spans.shape != (k,) or eases.shape != (k,):
+        return None
+    for p in poses:
+        p.setflags(write=False)
+    moves = Moves(ids, start, until, poses[0], poses[1], spans.tolist(), eases.tolist(), regions, speaking)
+    return moves, rev
