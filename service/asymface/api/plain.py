@@ -108,7 +108,8 @@ def read_faces(
     except TypeError:
         return None
     # Every element's and every side's keys among the known ones: one C-level union each, not a call per dict.
-    if not (set().union(*items) <= fields and set().union(*sides) <= _SIDE):
+    side_keys = set().union(*sides)
+    if not (set().union(*items) <= fields and side_keys <= _SIDE):
         return None
     keywords = list(map(dict.get, sides, repeat("keyword")))
     # Exactly one of keyword and vad: a side names a keyword exactly where it gives no vad.
@@ -131,8 +132,8 @@ def read_faces(
         vads = list(map(known.get, keywords, vads))  # a keyword's VAD, else the side's own (None is no keyword)
     if set(map(len, vads)) != {3}:
         return None
-    # Sides of one field each (a vad or a keyword, the common case) have no edits: their columns stay 0.
-    edited = set(map(len, sides)) != {1}
+    # Sides without edits (a vad or a keyword alone, the common case): their columns stay 0.
+    edited = not side_keys.isdisjoint(_EDITS)
     columns = [list(chain.from_iterable(vads))]
     columns += [list(map(dict.get, items, repeat(f.name), repeat(f.default))) for f in numbers]
     columns += [list(map(dict.get, sides, repeat(name), repeat(0.0))) for name in (_EDITS if edited else ())]
