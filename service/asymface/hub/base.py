@@ -93,14 +93,11 @@ class Hub(ABC):
     async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
         """`put` of every state at once under one revision; all or nothing, HubUnavailable or TooManyAvatars."""
 
+    @abstractmethod
     async def put_targets(self, targets: Targets, now: float) -> int:
-        """A bulk write: crowd.transitions of every target at `now`, as put_many writes states (all or nothing,
-        under one revision); returns that revision (0 for no targets). The loop is free between slices."""
-        states: list[AvatarState] = []
-        async for lo, hi in slices(len(targets)):
-            states += self.crowd.transitions(targets, now, self.ttl_s, lo, hi)
-        stored = await self.put_many(states)
-        return stored[0].rev if stored else 0
+        """A bulk write: crowd.transitions of every target at `now`, as put_many writes those states (all or
+        nothing, under one revision), without making them (Crowd.moves, Crowd.file_moves); returns that revision
+        (0 for no targets). The loop is free between slices."""
 
     @abstractmethod
     async def delete(self, avatar_id: str) -> bool:

@@ -52,23 +52,25 @@ class MemoryHub(Hub):
     async def put_many(self, states: Sequence[AvatarState]) -> list[AvatarState]:
         if not states:
             return []
-        self.crowd.prune(states[0].start)
-        self._check_room_many([state.id for state in states])
-        self._rev += 1
-        return await self._apply_many(states, self._rev)
+        return await self._apply_many(states, self._bulk_rev([state.id for state in states], states[0].start))
 
     async def put_targets(self, targets: Targets, now: float) -> int:
         """Hub.put_targets without states to hand over: each slice's states are made and written column by column
         (crowd.write_targets), the same crowd as put_many of crowd.transitions gives."""
         if not len(targets):
             return 0
-        self.crowd.prune(now)
-        self._check_room_many(targets.ids)
-        self._rev += 1
-        rev = self._rev  # (other writes may take the next ones while the loop is free between slices)
+        rev = self._bulk_rev(targets.ids, now)  # (other writes may take the next ones while the loop is free)
         async for lo, hi in slices(len(targets)):
             self.crowd.write_targets(targets, now, self.ttl_s, rev, lo, hi)
         return rev
+
+    def _bulk_rev(self, ids: Sequence[str], now: float) -> int:
+        """The revision of a bulk write of `ids` at `now`, once the expired avatars are gone and its new ids fit
+        (TooManyAvatars otherwise, nothing taken)."""
+        self.crowd.prune(now)
+        self._check_room_many(ids)
+        self._rev += 1
+        return self._rev
 
     async def delete(self, avatar_id: str) -> bool:
         return self.crowd.remove(avatar_id)

@@ -375,12 +375,7 @@ class RedisHub(Hub):
         records: list[bytes] = []
         async for lo, hi in slices(len(states)):  # a slice at a time, the loop free in between (as above)
             records += [encode_state(state, with_rev=False) for state in states[lo:hi]]
-        client = self._ready_client()
-        ids = [state.id for state in states]
-        self._check_room_many(ids)  # after the last yield: nothing comes in between it and the script
-        ttl_ms = max(1, round(self.ttl_s * 1000))
-        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, "\n".join(ids), b"\n".join(records))
-        rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
+        rev = await self._write_many([state.id for state in states], records)
         stored = await self._apply_many(states, rev)
         self._wrote(rev)
         return stored
@@ -396,15 +391,21 @@ class RedisHub(Hub):
         async for lo, hi in slices(len(targets)):  # a slice at a time, the loop free in between (as above)
             moves = made[lo] = self.crowd.moves(targets, now, self.ttl_s, lo, hi)
             records.append(encode_moves(moves))
-        client = self._ready_client()
-        self._check_room_many(targets.ids)  # after the last yield: nothing comes in between it and the script
-        ttl_ms = max(1, round(self.ttl_s * 1000))
-        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, "\n".join(targets.ids), b"\n".join(records))
-        rev = await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
+        rev = await self._write_many(targets.ids, records)
         async for lo, _ in slices(len(targets)):
             self.crowd.file_moves(made[lo], rev)
         self._wrote(rev)
         return rev
+
+    async def _write_many(self, ids: Sequence[str], records: Sequence[bytes]) -> int:
+        """The bulk script over `ids` and their records without rev (each a record, or a slice's records joined by
+        newlines, in the order of the ids): its revision. Called after the caller's last yield, so that nothing
+        comes in between the room check and the script."""
+        client = self._ready_client()
+        self._check_room_many(ids)
+        ttl_ms = max(1, round(self.ttl_s * 1000))
+        args = (self._rev_key, self._key_prefix, ttl_ms, self._channel, "\n".join(ids), b"\n".join(records))
+        return await self._run(client, _PUT_MANY, "bulk write", *args, keys=1)
 
     def _wrote(self, rev: int) -> None:
         """Note a revision this instance wrote and applied (see _written)."""
