@@ -362,7 +362,12 @@ class Crowd:
         self, avatar_id: str, regions: Regions4 | None = None, speaking: bool | None = None
     ) -> tuple[Regions4, bool]:
         """A new write's (regions, speaking): the given ones, else the avatar's (defaults when absent)."""
-        return _layered(self.get(avatar_id), regions, speaking)
+        held = self.get(avatar_id)
+        if regions is None:
+            regions = DEFAULT_REGIONS if held is None else held.regions
+        if speaking is None:
+            speaking = False if held is None else held.speaking
+        return regions, speaking
 
     # --- new states ---------------------------------------------------------------------------------
 
@@ -399,9 +404,10 @@ class Crowd:
         """The transitions of avatars lo:hi of `targets` at `now` as columns (see Moves): the origins from one
         View.poses call, each avatar's layering from its row (row 0, an absent avatar's, holds the defaults)."""
         ids = targets.ids[lo:hi]
-        origins = np.ascontiguousarray(View(self, ids).poses(now)) if ids else np.zeros((0, POSE_SIZE))
+        view = View(self, ids)
+        origins = np.ascontiguousarray(view.poses(now)) if ids else np.zeros((0, POSE_SIZE))
         origins.setflags(write=False)
-        rows = self.rows(ids)
+        rows = view.rows  # (the ones poses resolved)
         regions, speaking = self.regions[rows], self.speaking[rows]
         if targets.regions is not None:
             given = [(k, r) for k, r in enumerate(targets.regions[lo:hi]) if r is not None]
@@ -750,15 +756,6 @@ REST_FACES_KEPT = 1024
 def _column_major(capacity: int) -> np.ndarray:
     """(capacity, 10) float64 zeros, column-major."""
     return np.zeros((POSE_SIZE, capacity)).T
-
-
-def _layered(held: AvatarState | None, regions: Regions4 | None, speaking: bool | None) -> tuple[Regions4, bool]:
-    """Crowd.layering of the state `held` (None: no avatar yet)."""
-    if regions is None:
-        regions = DEFAULT_REGIONS if held is None else held.regions
-    if speaking is None:
-        speaking = False if held is None else held.speaking
-    return regions, speaking
 
 
 #: The fields Crowd._store gathers of many states at once, in one C-level pass.
